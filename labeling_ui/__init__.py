@@ -1,0 +1,1 @@
+"""Annotator page templates and static assets. Arrives with the labeling-page issue."""

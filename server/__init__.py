@@ -1,0 +1,1 @@
+"""Server side of dapper (FastAPI). Arrives with the platform issue; it never trains."""

@@ -1,0 +1,1 @@
+"""dapper trainer: MuJoCo quadruped, gait features, Lagrangian PPO, rendering. Never imports server/."""

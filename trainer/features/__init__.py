@@ -1,0 +1,18 @@
+"""Table feature_extractor: per-step gait and posture features, f(pi), d_pref and the four tasks."""
+
+from trainer.features.extractor import FeatureExtractor, d_disc, d_pref, normalise, policy_features
+from trainer.features.tasks import FEATURE_NAMES, FEATURES, TASKS, FeatureSpec, Task, get_task
+
+__all__ = [
+    "FEATURES",
+    "FEATURE_NAMES",
+    "TASKS",
+    "FeatureExtractor",
+    "FeatureSpec",
+    "Task",
+    "d_disc",
+    "d_pref",
+    "get_task",
+    "normalise",
+    "policy_features",
+]

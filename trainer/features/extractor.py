@@ -1,0 +1,92 @@
+"""Per-step features f(s, a) from trunk pose and foot contacts, their trajectory mean f(pi), and d_pref.
+
+Gait cycle and phase differences follow the paper's table: they are updated at each foot touchdown and the
+latest value is held in between. Two decisions the table leaves open, made here:
+
+* A touchdown counts only after the foot was off the ground for ``min_air_steps`` policy steps, so a foot that
+  chatters on landing does not register a spurious short cycle.
+* Phase is circular, so "0 %" and "100 %" are the same timing. A trot's diagonal legs land together, and
+  measurement noise would make FL-RR flip between 1 % and 99 %. The delay is therefore wrapped into
+  [-wrap_lead, 1 - wrap_lead) of the cycle and a small lead is reported as 0 %: a leg that lands up to 5 % of a
+  cycle *before* FL counts as synchronous with it.
+
+Before a gait feature has its first measurement in an episode it is NaN; trajectory means skip NaN steps and
+a feature never measured in a whole episode counts as the worst possible error.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from trainer.features.tasks import FEATURE_HIGH, FEATURE_LOW, FEATURES, Task
+
+N_FEATURES = len(FEATURES)
+
+
+class FeatureExtractor:
+    """Batched, stateful extractor: one instance follows N environments through their episodes."""
+
+    def __init__(self, num_envs: int, dt: float, min_air_steps: int = 2, wrap_lead: float = 0.05) -> None:
+        self.num_envs = num_envs
+        self.dt = dt
+        self.min_air_steps = min_air_steps
+        self.wrap_lead = wrap_lead
+        self.prev_contact = np.zeros((num_envs, 4), dtype=bool)
+        self.air_steps = np.zeros((num_envs, 4), dtype=np.int64)
+        self.last_touchdown = np.full((num_envs, 4), np.nan)
+        self.cycle = np.full(num_envs, np.nan)
+        self.phase = np.full((num_envs, 3), np.nan)
+
+    def reset(self, idx: np.ndarray, contact: np.ndarray | None = None) -> None:
+        """Forget the gait history of the given environments (a new episode starts there)."""
+        self.prev_contact[idx] = False if contact is None else contact
+        self.air_steps[idx] = 0
+        self.last_touchdown[idx] = np.nan
+        self.cycle[idx] = np.nan
+        self.phase[idx] = np.nan
+
+    def update(self, time: np.ndarray, contact: np.ndarray, height_m: np.ndarray, incline_deg: np.ndarray) -> np.ndarray:
+        """Features (N, 6) in table units at episode time ``time`` (N,) given foot contacts (N, 4)."""
+        touchdown = contact & ~self.prev_contact & (self.air_steps >= self.min_air_steps)
+        self.air_steps = np.where(contact, 0, self.air_steps + 1)
+        self.prev_contact = contact.copy()
+
+        fl = touchdown[:, 0]
+        self.cycle = np.where(fl & ~np.isnan(self.last_touchdown[:, 0]), time - self.last_touchdown[:, 0], self.cycle)
+        self.last_touchdown[:, 0] = np.where(fl, time, self.last_touchdown[:, 0])
+        for j in range(1, 4):
+            td = touchdown[:, j] & ~np.isnan(self.cycle)
+            delay = (time - self.last_touchdown[:, 0]) / np.where(np.isnan(self.cycle), 1.0, self.cycle)
+            wrapped = np.clip((delay + self.wrap_lead) % 1.0 - self.wrap_lead, 0.0, 1.0)
+            self.phase[:, j - 1] = np.where(td, 100.0 * wrapped, self.phase[:, j - 1])
+            self.last_touchdown[:, j] = np.where(touchdown[:, j], time, self.last_touchdown[:, j])
+        return np.column_stack([100.0 * height_m, incline_deg, self.cycle, self.phase])
+
+
+def normalise(features: np.ndarray) -> np.ndarray:
+    """Table units to [0, 1] by the table's min/max (clipped); NaN stays NaN."""
+    return np.clip((features - FEATURE_LOW) / (FEATURE_HIGH - FEATURE_LOW), 0.0, 1.0)
+
+
+def policy_features(step_features: np.ndarray) -> np.ndarray:
+    """f(pi): mean over the time axis (-2) of per-step features (..., T, 6), skipping unmeasured steps."""
+    valid = ~np.isnan(step_features)
+    total = np.where(valid, step_features, 0.0).sum(axis=-2)
+    count = valid.sum(axis=-2)
+    return np.where(count > 0, total / np.maximum(count, 1), np.nan)
+
+
+def d_pref(features: np.ndarray, task: Task) -> np.ndarray:
+    """Eq. d_pref: (1/sqrt|f|) sum_k |f_k - f*_k| on normalised task features; features in table units (..., 6).
+
+    An unmeasured (NaN) feature counts as the largest error its normalised range allows.
+    """
+    f = normalise(features[..., task.indices])
+    target = task.target_normalised
+    err = np.where(np.isnan(f), np.maximum(target, 1.0 - target), np.abs(f - target))
+    return err.sum(axis=-1) / np.sqrt(len(task.indices))
+
+
+def d_disc(features_i: np.ndarray, features_j: np.ndarray, task: Task) -> np.ndarray:
+    """Eq. d_disc: how far apart two trajectories' preference errors are."""
+    return np.abs(d_pref(features_i, task) - d_pref(features_j, task))

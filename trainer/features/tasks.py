@@ -1,0 +1,88 @@
+"""The paper's Table feature_extractor as data: feature ranges, the target f*, and the four tasks.
+
+Gait-cycle erratum. The table gives the gait-cycle range 0.2-0.4 s but the target f* = 0.5 s, outside it, so
+normalised to [0, 1] the target would be 1.5 and a clipped feature could never reach it. We keep the target
+(0.5 s is a natural ANYmal trot period) and widen the range to 0.2-0.8 s, which puts f* in the middle of its
+range like body height (45 in 25-65 cm), incline (0 in -10..10 deg) and the FL-FR/FL-RL phases (50 in 0-100 %).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class FeatureSpec:
+    """One column of the feature table: name, unit, and the [min, max] used to normalise it to [0, 1]."""
+
+    name: str
+    unit: str
+    low: float
+    high: float
+    target: float
+    """The table's f* for this feature (tasks may override it)."""
+
+    def normalise(self, value: np.ndarray) -> np.ndarray:
+        return np.clip((value - self.low) / (self.high - self.low), 0.0, 1.0)
+
+
+FEATURES: tuple[FeatureSpec, ...] = (
+    FeatureSpec("body_height", "cm", 25.0, 65.0, 45.0),
+    FeatureSpec("body_incline", "deg", -10.0, 10.0, 0.0),
+    FeatureSpec("gait_cycle_fl", "s", 0.2, 0.8, 0.5),
+    FeatureSpec("phase_fl_fr", "%", 0.0, 100.0, 50.0),
+    FeatureSpec("phase_fl_rl", "%", 0.0, 100.0, 50.0),
+    FeatureSpec("phase_fl_rr", "%", 0.0, 100.0, 0.0),
+)
+FEATURE_NAMES = tuple(f.name for f in FEATURES)
+FEATURE_INDEX = {f.name: i for i, f in enumerate(FEATURES)}
+FEATURE_LOW = np.array([f.low for f in FEATURES])
+FEATURE_HIGH = np.array([f.high for f in FEATURES])
+
+
+@dataclass(frozen=True)
+class Task:
+    """A walking pattern: which features the annotator judges, and their targets in table units."""
+
+    name: str
+    targets: dict[str, float]
+
+    @property
+    def indices(self) -> np.ndarray:
+        """Columns of the full feature vector that this task uses, in table order."""
+        return np.array([FEATURE_INDEX[n] for n in FEATURE_NAMES if n in self.targets])
+
+    @property
+    def feature_names(self) -> tuple[str, ...]:
+        return tuple(n for n in FEATURE_NAMES if n in self.targets)
+
+    @property
+    def target_normalised(self) -> np.ndarray:
+        """f* of the task's features, normalised like the features."""
+        return np.array([FEATURES[FEATURE_INDEX[n]].normalise(self.targets[n]) for n in self.feature_names])
+
+
+def _targets(*names: str, body_height: float | None = None) -> dict[str, float]:
+    out = {n: FEATURES[FEATURE_INDEX[n]].target for n in names}
+    if body_height is not None:
+        out["body_height"] = body_height
+    return out
+
+
+_GAIT = ("gait_cycle_fl", "phase_fl_fr", "phase_fl_rl", "phase_fl_rr")
+TASKS: dict[str, Task] = {
+    "posture": Task("posture", _targets("body_height", "body_incline", body_height=45.0)),
+    "trot_only": Task("trot_only", _targets(*_GAIT)),
+    "normal": Task("normal", _targets("body_height", "body_incline", *_GAIT, body_height=55.0)),
+    "crawl": Task("crawl", _targets("body_height", "body_incline", *_GAIT, body_height=30.0)),
+}
+
+
+def get_task(name: str) -> Task:
+    """The task called ``name``; an unknown name raises a ValueError that lists the choices."""
+    key = name.strip().lower().replace("-", "_").replace(" ", "_")
+    if key not in TASKS:
+        raise ValueError(f"unknown task {name!r}; choose one of: {', '.join(TASKS)}")
+    return TASKS[key]

@@ -1,0 +1,249 @@
+"""A batch of E quadrupeds stepped together on all cores with ``mujoco.rollout``.
+
+The environment is numpy-only: it knows the robot, the gait controller, resets, observations and what a step
+measured (features, constraint quantities, contacts). Rewards and costs are the learner's business
+(``trainer.rl``), so that R_H and R_D plug in without touching the simulation.
+
+How an episode starts, and why: the paper's velocity constraint allows 10 out-of-margin steps in a 128-step
+episode (0.2 s), less than a standing robot needs to reach 1 m/s. Episodes therefore start in motion: the trunk at
+a random height in ``init_height`` moving forward at ``init_speed`` m/s, feet on the ground under the hips and the
+gait clock at a random phase, so that the budget measures how well a policy holds the speed, not how fast it
+accelerates.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+from mujoco import rollout
+
+from trainer.features.extractor import FeatureExtractor, normalise
+from trainer.sim.gait import N_GAIT_ACTIONS, GaitController, GaitControllerConfig
+from trainer.sim.kinematics import GEOMETRY, leg_ik, quat_to_mat, rot_z, yaw_pitch_roll
+
+MODEL_PATH = Path(__file__).parent / "assets" / "quadruped.xml"
+ACTION_SPACES = ("gait", "joint")
+
+
+@dataclass
+class StepBatch:
+    """What one batched step measured. Per-step quantities describe the step just taken (before any reset)."""
+
+    obs: np.ndarray
+    """Policy observations (N, obs_dim) for the *next* action; rows of finished episodes are already reset."""
+    privileged: np.ndarray
+    """Critic-only observations (N, priv_dim): body height and normalised features with a validity mask."""
+    features: np.ndarray
+    """Per-step features (N, 6) in table units; NaN where a gait feature has no measurement yet."""
+    velocity: np.ndarray
+    """Trunk velocity in the yaw-aligned frame (N, 2): forward x and lateral y [m/s]."""
+    yaw_deg: np.ndarray
+    """Heading relative to the episode's start [deg] (N,)."""
+    collisions: np.ndarray
+    """Number of trunk/thigh/shank bodies touching the ground (N,)."""
+    foot_contact: np.ndarray
+    """Foot contacts LF, RF, LH, RH (N, 4)."""
+    fell: np.ndarray
+    """Episode ended by a fall: trunk on the ground, tilt past 60 deg, too low, or a diverged state."""
+    time_out: np.ndarray
+    """Episode ended by reaching its length."""
+    episode_step: np.ndarray
+    """Index of the step just taken within its episode (N,)."""
+
+    @property
+    def done(self) -> np.ndarray:
+        return self.fell | self.time_out
+
+
+class QuadrupedEnv:
+    """E copies of the quadruped, a 50 Hz policy interface, and MuJoCo physics at 200 Hz on a thread pool."""
+
+    def __init__(
+        self,
+        num_envs: int,
+        action_space: str = "gait",
+        episode_length: int = 128,
+        seed: int = 0,
+        nthread: int | None = None,
+        decimation: int = 4,
+        init_speed: tuple[float, float] = (0.9, 1.1),
+        init_height: tuple[float, float] = (0.40, 0.55),
+        contact_threshold: float = 5.0,
+        model_path: Path | str = MODEL_PATH,
+        gait_config: GaitControllerConfig | None = None,
+    ) -> None:
+        if action_space not in ACTION_SPACES:
+            raise ValueError(f"unknown action space {action_space!r}; choose one of: {', '.join(ACTION_SPACES)}")
+        self.num_envs = num_envs
+        self.action_space = action_space
+        self.episode_length = episode_length
+        self.decimation = decimation
+        self.init_speed = init_speed
+        self.init_height = init_height
+        self.contact_threshold = contact_threshold
+        self.model = mujoco.MjModel.from_xml_path(str(model_path))
+        self.dt = float(self.model.opt.timestep) * decimation
+        self.nthread = nthread if nthread is not None else min(os.cpu_count() or 1, 8)
+        self._pool = rollout.Rollout(nthread=self.nthread)
+        self._datas = [mujoco.MjData(self.model) for _ in range(max(1, self.nthread))]
+        self._models = [self.model] * num_envs
+        spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        self.nstate = mujoco.mj_stateSize(self.model, spec)
+        nq, nv = self.model.nq, self.model.nv
+        self._qpos = slice(1, 1 + nq)
+        self._qvel = slice(1 + nq, 1 + nq + nv)
+        self.state = np.zeros((num_envs, self.nstate))
+        self._out_state = np.zeros((num_envs, decimation, self.nstate))
+        self._out_sensor = np.zeros((num_envs, decimation, self.model.nsensordata))
+        self._ctrl = np.zeros((num_envs, decimation, self.model.nu))
+
+        self.controller = GaitController(num_envs, gait_config or GaitControllerConfig(dt=self.dt))
+        self.extractor = FeatureExtractor(num_envs, self.dt)
+        self.num_actions = N_GAIT_ACTIONS if action_space == "gait" else self.model.nu
+        self.q_default = self.stand_pose(0.50)
+        self.last_action = np.zeros((num_envs, self.num_actions))
+        self.episode_step = np.zeros(num_envs, dtype=np.int64)
+        self.rng = np.random.default_rng(seed)
+        self.reset()
+        self.num_obs = self._observe().shape[1]
+        self.num_privileged = self._privileged(np.full((num_envs, 6), np.nan)).shape[1]
+
+    # ------------------------------------------------------------------ resets
+    @staticmethod
+    def stand_pose(height: float | np.ndarray) -> np.ndarray:
+        """Joint angles (..., 12) with every foot on the ground under its HFE joint at a trunk height [m]."""
+        h = np.asarray(height, dtype=float)[..., None]
+        foot = np.zeros((*h.shape[:-1], 4, 3))
+        foot[..., 1] = GEOMETRY.side * GEOMETRY.hfe_lateral
+        foot[..., 2] = -(h + GEOMETRY.haa[:, 2] - GEOMETRY.foot_radius)
+        return leg_ik(foot).reshape(*h.shape[:-1], 12)
+
+    def reset(self, seed: int | None = None) -> np.ndarray:
+        """Start a new episode in every environment; returns the policy observations."""
+        if seed is not None:
+            self.rng = np.random.default_rng(seed)
+        self._reset_idx(np.arange(self.num_envs))
+        return self._observe()
+
+    def _reset_idx(self, idx: np.ndarray) -> None:
+        n = len(idx)
+        if n == 0:
+            return
+        height = self.rng.uniform(*self.init_height, size=n)
+        speed = self.rng.uniform(*self.init_speed, size=n)
+        s = np.zeros((n, self.nstate))
+        qpos = np.zeros((n, self.model.nq))
+        qpos[:, 2] = height
+        qpos[:, 3] = 1.0
+        qpos[:, 7:] = self.stand_pose(height)
+        qvel = np.zeros((n, self.model.nv))
+        qvel[:, 0] = speed
+        s[:, self._qpos] = qpos
+        s[:, self._qvel] = qvel
+        self.state[idx] = s
+        self.controller.reset(idx, height, self.rng.uniform(0.0, 1.0, size=n))
+        self.extractor.reset(idx, contact=np.ones((n, 4), dtype=bool))
+        self.last_action[idx] = 0.0
+        self.episode_step[idx] = 0
+
+    # ------------------------------------------------------------------ stepping
+    def _joint_targets(self, action: np.ndarray) -> np.ndarray:
+        if self.action_space == "joint":
+            return self.q_default + 0.5 * np.clip(action, -10.0, 10.0)
+        qpos, qvel = self.state[:, self._qpos], self.state[:, self._qvel]
+        return self.controller.step(action, qpos[:, 3:7], qvel[:, 0:3], qvel[:, 3:6], qpos[:, 2], qpos[:, 7:])
+
+    def physics_step(self, ctrl: np.ndarray) -> None:
+        """Advance every environment by one policy period holding joint targets ``ctrl`` (N, 12)."""
+        self._ctrl[:] = ctrl[:, None, :]
+        self._pool.rollout(
+            self._models,
+            self._datas,
+            self.state,
+            self._ctrl,
+            nstep=self.decimation,
+            state=self._out_state,
+            sensordata=self._out_sensor,
+            skip_checks=True,
+        )
+        self.state[:] = self._out_state[:, -1]
+
+    def step(self, action: np.ndarray) -> StepBatch:
+        """Apply a batch of actions (N, num_actions) for one 50 Hz step; finished episodes restart."""
+        action = np.asarray(action, dtype=np.float64)
+        self.physics_step(self._joint_targets(action))
+        self.last_action[:] = action
+        self.episode_step += 1
+
+        qpos, qvel = self.state[:, self._qpos], self.state[:, self._qvel]
+        finite = np.isfinite(self.state).all(axis=1) & (np.abs(qvel).max(axis=1) < 1e3)
+        rot = quat_to_mat(np.where(finite[:, None], qpos[:, 3:7], np.array([1.0, 0, 0, 0])))
+        yaw, pitch, _ = yaw_pitch_roll(rot)
+        height = np.where(finite, qpos[:, 2], 0.0)
+        v_head = np.einsum("nji,nj->ni", rot_z(yaw), np.where(finite[:, None], qvel[:, 0:3], 0.0))
+
+        touch = self._out_sensor.max(axis=1)
+        foot_contact = touch[:, 0:4] > self.contact_threshold
+        body_touch = touch[:, 4:] > 1.0
+        step_time = self.episode_step * self.dt
+        features = self.extractor.update(step_time, foot_contact, height, np.degrees(-pitch))
+
+        fell = ~finite | body_touch[:, 0] | (height < 0.12) | (rot[:, 2, 2] < 0.5)
+        time_out = ~fell & (self.episode_step >= self.episode_length)
+        batch_step = self.episode_step - 1
+        done_idx = np.flatnonzero(fell | time_out)
+        self._reset_idx(done_idx)
+        return StepBatch(
+            obs=self._observe(),
+            privileged=self._privileged(features),
+            features=features,
+            velocity=v_head[:, :2],
+            yaw_deg=np.degrees(yaw),
+            collisions=body_touch.sum(axis=1),
+            foot_contact=foot_contact,
+            fell=fell,
+            time_out=time_out,
+            episode_step=batch_step,
+        )
+
+    # ------------------------------------------------------------------ observations
+    def _observe(self) -> np.ndarray:
+        """legged_gym-style proprioception, plus the gait clock when the policy drives the gait controller."""
+        qpos, qvel = self.state[:, self._qpos], self.state[:, self._qvel]
+        rot = quat_to_mat(qpos[:, 3:7])
+        yaw, _, _ = yaw_pitch_roll(rot)
+        lin_vel_body = np.einsum("nji,nj->ni", rot, qvel[:, 0:3])
+        command = np.column_stack([np.full(self.num_envs, 1.0), np.zeros(self.num_envs), -yaw])
+        parts = [
+            2.0 * lin_vel_body,
+            0.25 * qvel[:, 3:6],
+            -rot[:, 2, :],
+            command * np.array([2.0, 2.0, 0.25]),
+            qpos[:, 7:] - self.q_default,
+            0.05 * qvel[:, 6:],
+            self.last_action,
+        ]
+        if self.action_space == "gait":
+            angle = 2 * np.pi * self.controller.phase
+            parts += [np.sin(angle), np.cos(angle)]
+        obs = np.concatenate(parts, axis=1)
+        return np.nan_to_num(np.clip(obs, -100.0, 100.0), nan=0.0)
+
+    def _privileged(self, features: np.ndarray) -> np.ndarray:
+        valid = ~np.isnan(features)
+        norm = np.where(valid, normalise(np.nan_to_num(features)), 0.0)
+        height = np.nan_to_num(self.state[:, self._qpos][:, 2:3])
+        return np.concatenate([height, norm, valid.astype(float)], axis=1)
+
+    def close(self) -> None:
+        self._pool.close()
+
+    def __enter__(self) -> QuadrupedEnv:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -1,0 +1,211 @@
+"""A gait controller with balance feedback that a from-scratch PPO policy modulates (the `fast` action space).
+
+Why it exists: the measured probes in ``shared/research/quadruped_rl.md`` showed that PPO on raw joint targets
+learns to stand still, and that an open-loop trot generator falls 93 % of the time; with foot placement and
+attitude feedback under the policy, walking criteria were met in one to three minutes on two cores. The policy
+sets what the paper's features measure (body height, incline, gait cycle, phase offsets) plus speed commands and
+per-foot residuals; this controller turns those into joint position targets every policy step:
+
+* a clock per leg (stance while its phase is below the duty factor) coupled to the front-left leg's clock with
+  the commanded phase offsets, so offsets can change without phase jumps;
+* foot targets expressed from each hip in a yaw-aligned, gravity-levelled frame, so each stance leg holds its
+  own hip at the height that the commanded body height and incline ask for (attitude feedback);
+* stance feet sweep back at the commanded velocity (plus the turning term of a heading loop), swing feet land
+  at a Raibert point with a low 6 cm lift;
+* stance-force feed-forward (weight share plus height, pitch and roll PD) mapped through each leg's Jacobian to
+  joint torques and added to the position target as tau / Kp.
+
+Whether the policy's commands become the measured features is decided by the physics: the features are computed
+from contacts and trunk pose (``trainer.features``), never from this controller's clock.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from trainer.sim.kinematics import GEOMETRY, leg_ik, leg_jacobian, quat_to_mat, rot_z, yaw_pitch_roll
+
+
+@dataclass(frozen=True)
+class GaitControllerConfig:
+    """Gains and ranges of the gait controller. Gains are the probe's measured working set."""
+
+    dt: float = 0.02
+    """Policy/controller period [s] (50 Hz)."""
+    mass: float = 45.21
+    gravity: float = 9.81
+    kp: float = 200.0
+    """Actuator stiffness [N m/rad]; must match the MJCF so that tau/Kp is the right offset."""
+    duty: float = 0.5
+    swing_height: float = 0.06
+    """Swing apex [m]; 0.10 m fell in the probe, so it stays low."""
+    height_range: tuple[float, float, float] = (0.25, 0.52, 0.65)
+    """Body height command [m]: (action -1, action 0, action +1). Neutral is not a task target on purpose."""
+    incline_range_deg: float = 12.0
+    cycle_range: tuple[float, float, float] = (0.2, 0.4, 0.8)
+    """Gait cycle command [s]: (action -1, action 0, action +1)."""
+    neutral_offsets: tuple[float, float, float] = (0.5, 0.5, 0.0)
+    """Phase offsets of FR, RL, RR after FL (cycle fraction) at action 0: a trot."""
+    speed: float = 1.0
+    """Forward speed command [m/s] at action 0 (the paper's velocity constraint target)."""
+    speed_range: float = 0.3
+    lateral_range: float = 0.2
+    yaw_rate_range: float = 0.6
+    swing_height_range: float = 0.03
+    residual_range: float = 0.04
+    """Per-foot position residual [m] at action +-1."""
+    smoothing: float = 0.25
+    """First-order filter gain per step on commanded gait parameters (time constant about 4 steps)."""
+    phase_coupling: float = 0.3
+    """Share of a leg's phase error to its commanded offset removed per step."""
+    heading_gain: float = 1.0
+    """Yaw-rate command per radian of heading error."""
+    raibert_gain: tuple[float, float] = (0.05, 0.1)
+    height_pd: tuple[float, float] = (3000.0, 200.0)
+    pitch_pd: tuple[float, float] = (300.0, 30.0)
+    roll_pd: tuple[float, float] = (200.0, 20.0)
+    stance_width: float = 0.0
+    """Extra lateral foot placement outward of the HFE joint [m]."""
+
+
+N_GAIT_ACTIONS = 10 + 12
+"""height, incline, cycle, 3 phase offsets, vx, vy, yaw rate, swing height, then 4 x (x, y, z) residuals."""
+
+
+def _piecewise(a: np.ndarray, lo_mid_hi: tuple[float, float, float]) -> np.ndarray:
+    lo, mid, hi = lo_mid_hi
+    return np.where(a < 0, mid + a * (mid - lo), mid + a * (hi - mid))
+
+
+class GaitController:
+    """Per-environment controller state (clocks, filtered commands) and the 50 Hz control law."""
+
+    def __init__(self, num_envs: int, cfg: GaitControllerConfig | None = None) -> None:
+        self.cfg = cfg or GaitControllerConfig()
+        self.num_envs = num_envs
+        self.phase = np.zeros((num_envs, 4))
+        """Leg clock phases in [0, 1): stance while below the duty factor."""
+        self.height = np.zeros(num_envs)
+        self.incline = np.zeros(num_envs)
+        self.cycle = np.zeros(num_envs)
+        self.offsets = np.zeros((num_envs, 3))
+        self.reset(np.arange(num_envs), np.full(num_envs, self.cfg.height_range[1]), np.zeros(num_envs))
+
+    def reset(self, idx: np.ndarray, height: np.ndarray, clock: np.ndarray) -> None:
+        """Restart the given environments' controllers at a body height and FL clock phase."""
+        c = self.cfg
+        self.height[idx] = height
+        self.incline[idx] = 0.0
+        self.cycle[idx] = c.cycle_range[1]
+        self.offsets[idx] = c.neutral_offsets
+        off = np.concatenate([np.zeros((len(idx), 1)), self.offsets[idx]], axis=1)
+        self.phase[idx] = (clock[:, None] - off) % 1.0
+
+    def targets(self, action: np.ndarray) -> dict[str, np.ndarray]:
+        """Commanded quantities for one step from a raw policy action of shape (N, N_GAIT_ACTIONS)."""
+        c = self.cfg
+        a = np.clip(action, -1.0, 1.0)
+        s = c.smoothing
+        self.height += s * (_piecewise(a[:, 0], c.height_range) - self.height)
+        self.incline += s * (np.deg2rad(c.incline_range_deg) * a[:, 1] - self.incline)
+        self.cycle += s * (_piecewise(a[:, 2], c.cycle_range) - self.cycle)
+        self.offsets = (np.asarray(c.neutral_offsets) + 0.5 * a[:, 3:6]) % 1.0
+        return {
+            "vx": c.speed + c.speed_range * a[:, 6],
+            "vy": c.lateral_range * a[:, 7],
+            "yaw_rate": c.yaw_rate_range * a[:, 8],
+            "swing_height": c.swing_height + c.swing_height_range * a[:, 9],
+            "residual": c.residual_range * a[:, 10:22].reshape(-1, 4, 3),
+        }
+
+    def advance_clock(self) -> None:
+        """Move every leg's phase by one step and pull it toward FL's phase minus the commanded offset."""
+        c = self.cfg
+        self.phase += c.dt / self.cycle[:, None]
+        desired = (self.phase[:, :1] - self.offsets) % 1.0
+        err = (desired - self.phase[:, 1:] + 0.5) % 1.0 - 0.5
+        self.phase[:, 1:] += c.phase_coupling * err
+        self.phase %= 1.0
+
+    def stance(self) -> np.ndarray:
+        """Which legs the clock puts in stance, shape (N, 4)."""
+        return self.phase < self.cfg.duty
+
+    def step(
+        self,
+        action: np.ndarray,
+        quat: np.ndarray,
+        lin_vel_world: np.ndarray,
+        ang_vel_body: np.ndarray,
+        height: np.ndarray,
+        q: np.ndarray,
+    ) -> np.ndarray:
+        """Joint position targets (N, 12) for the next control period."""
+        c, geo = self.cfg, GEOMETRY
+        cmd = self.targets(action)
+        self.advance_clock()
+        n = self.num_envs
+
+        rot = quat_to_mat(quat)
+        yaw, pitch, roll = yaw_pitch_roll(rot)
+        r_yaw = rot_z(yaw)
+        r_pr = np.einsum("nji,njk->nik", r_yaw, rot)
+        v_head = np.einsum("nji,nj->ni", r_yaw, lin_vel_world)
+        omega_world = np.einsum("nij,nj->ni", rot, ang_vel_body)
+
+        yaw_rate = -c.heading_gain * yaw + cmd["yaw_rate"]
+        # Hip positions in the levelled frame decide each leg's share of the turning sweep.
+        hip_lev = np.einsum("nij,lj->nli", r_pr, geo.haa)
+        v_leg_x = cmd["vx"][:, None] - yaw_rate[:, None] * hip_lev[..., 1]
+        v_leg_y = cmd["vy"][:, None] + yaw_rate[:, None] * hip_lev[..., 0]
+        v_act_x = v_head[:, 0:1] - omega_world[:, 2:3] * hip_lev[..., 1]
+        v_act_y = v_head[:, 1:2] + omega_world[:, 2:3] * hip_lev[..., 0]
+
+        t_stance = c.duty * self.cycle[:, None]
+        stance = self.stance()
+        s = np.where(stance, self.phase / c.duty, 0.0)
+        u = np.where(stance, 0.0, (self.phase - c.duty) / (1.0 - c.duty))
+        smooth = u * u * (3.0 - 2.0 * u)
+
+        x_lift = -v_leg_x * t_stance / 2
+        y_lift = -v_leg_y * t_stance / 2
+        x_land = v_leg_x * t_stance / 2 + c.raibert_gain[0] * (v_act_x - v_leg_x)
+        y_land = v_leg_y * t_stance / 2 + c.raibert_gain[1] * (v_act_y - v_leg_y)
+        foot_x = np.where(stance, v_leg_x * t_stance * (0.5 - s), x_lift + (x_land - x_lift) * smooth)
+        foot_y = np.where(stance, v_leg_y * t_stance * (0.5 - s), y_lift + (y_land - y_lift) * smooth)
+        foot_y = foot_y + geo.side * (geo.hfe_lateral + c.stance_width)
+        lift = np.where(stance, 0.0, cmd["swing_height"][:, None] * np.sin(np.pi * u))
+
+        # Desired height of each HAA joint above the ground from the commanded body height and incline.
+        hip_height = (
+            self.height[:, None]
+            + geo.haa[None, :, 0] * np.sin(self.incline)[:, None]
+            + geo.haa[None, :, 2] * np.cos(self.incline)[:, None]
+        )
+        foot_z = -(hip_height - geo.foot_radius) + lift
+        foot_lev = np.stack([foot_x, foot_y, foot_z], axis=-1) + cmd["residual"]
+        foot_body = np.einsum("nji,nlj->nli", r_pr, foot_lev)
+        q_leg = leg_ik(foot_body)
+
+        # Stance-force feed-forward: weight share plus height, pitch and roll PD, as ground reaction forces.
+        n_stance = stance.sum(axis=1, keepdims=True)
+        share = np.where(stance, 1.0 / np.maximum(n_stance, 1), 0.0)
+        vz = lin_vel_world[:, 2]
+        f_total = c.mass * c.gravity + c.height_pd[0] * (self.height - height) - c.height_pd[1] * vz
+        incline = -pitch
+        m_pitch = c.pitch_pd[0] * (self.incline - incline) + c.pitch_pd[1] * ang_vel_body[:, 1]
+        m_roll = c.roll_pd[0] * (0.0 - roll) - c.roll_pd[1] * ang_vel_body[:, 0]
+        hx = np.where(stance, hip_lev[..., 0], 0.0)
+        hy = np.where(stance, hip_lev[..., 1], 0.0)
+        hx_c = np.where(stance, hx - (hx * share).sum(axis=1, keepdims=True), 0.0)
+        hy_c = np.where(stance, hy - (hy * share).sum(axis=1, keepdims=True), 0.0)
+        fz = share * f_total[:, None]
+        fz += m_pitch[:, None] * hx_c / np.maximum((hx_c**2).sum(axis=1, keepdims=True), 1e-3)
+        fz += m_roll[:, None] * hy_c / np.maximum((hy_c**2).sum(axis=1, keepdims=True), 1e-3)
+        fz = np.clip(fz, 0.0, 2.0 * c.mass * c.gravity) * stance
+        # The foot pushes the ground down with fz: tau = J^T f with f in the trunk frame.
+        f_body = -fz[..., None] * rot[:, None, 2, :]
+        tau = np.einsum("nlji,nlj->nli", leg_jacobian(q.reshape(n, 4, 3)), f_body)
+        return (q_leg + tau / c.kp).reshape(n, 12)

@@ -1,0 +1,122 @@
+"""Analytic kinematics of the quadruped's legs and of the trunk orientation, batched over environments.
+
+The gait controller runs at 50 Hz for hundreds of environments at once; calling MuJoCo's per-model kinematics
+in a Python loop would cost more than the physics itself, so the three-joint leg (HAA about x, HFE and KFE
+about y) is solved in closed form with numpy. The numbers are those of ``assets/quadruped.xml``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+LEG_NAMES = ("LF", "RF", "LH", "RH")
+"""Leg order everywhere in dapper; the paper's FL, FR, RL, RR are the same legs in the same order."""
+JOINT_NAMES = tuple(f"{leg}_{j}" for leg in LEG_NAMES for j in ("HAA", "HFE", "KFE"))
+
+
+@dataclass(frozen=True)
+class LegGeometry:
+    """Where the legs attach and how long they are, in the trunk frame (x forward, y left, z up)."""
+
+    haa: np.ndarray = field(
+        default_factory=lambda: np.array(
+            [[0.30, 0.10, -0.04], [0.30, -0.10, -0.04], [-0.30, 0.10, -0.04], [-0.30, -0.10, -0.04]]
+        )
+    )
+    """HAA joint positions [m], shape (4, 3)."""
+    hfe_lateral: float = 0.08
+    """Lateral offset from HAA to HFE [m]; its sign is the leg's side."""
+    thigh: float = 0.285
+    shank: float = 0.33
+    """HFE-KFE and KFE-foot-centre lengths [m]."""
+    foot_radius: float = 0.03
+    side: np.ndarray = field(default_factory=lambda: np.array([1.0, -1.0, 1.0, -1.0]))
+    """+1 for left legs, -1 for right legs."""
+    knee: np.ndarray = field(default_factory=lambda: np.array([-1.0, -1.0, 1.0, 1.0]))
+    """Sign of the KFE angle: front knees point backward (KFE < 0), hind knees forward (KFE > 0)."""
+
+
+GEOMETRY = LegGeometry()
+
+
+def leg_fk(q: np.ndarray, geo: LegGeometry = GEOMETRY) -> np.ndarray:
+    """Foot-centre positions relative to each HAA joint in the trunk frame; q has shape (..., 4, 3)."""
+    q1, q2, q3 = q[..., 0], q[..., 1], q[..., 2]
+    x = -geo.thigh * np.sin(q2) - geo.shank * np.sin(q2 + q3)
+    z = -geo.thigh * np.cos(q2) - geo.shank * np.cos(q2 + q3)
+    y = geo.side * geo.hfe_lateral
+    c1, s1 = np.cos(q1), np.sin(q1)
+    return np.stack([x, y * c1 - z * s1, y * s1 + z * c1], axis=-1)
+
+
+def leg_ik(p: np.ndarray, geo: LegGeometry = GEOMETRY) -> np.ndarray:
+    """Joint angles that put each foot centre at p (relative to its HAA, trunk frame), shape (..., 4, 3).
+
+    Targets out of reach are pulled onto the workspace boundary instead of producing NaNs, because a policy's
+    residuals can always ask for too much.
+    """
+    px, py, pz = p[..., 0], p[..., 1], p[..., 2]
+    lat = geo.side * geo.hfe_lateral
+    r_yz2 = np.maximum(py**2 + pz**2, geo.hfe_lateral**2 + 1e-6)
+    z = -np.sqrt(r_yz2 - geo.hfe_lateral**2)
+    q1 = np.arctan2(pz, py) - np.arctan2(z, lat)
+    q1 = (q1 + np.pi) % (2 * np.pi) - np.pi
+    l1, l2 = geo.thigh, geo.shank
+    r2 = np.clip(px**2 + z**2, (l2 - l1) ** 2 + 1e-4, (l1 + l2 - 1e-3) ** 2)
+    cos_knee = np.clip((r2 - l1**2 - l2**2) / (2 * l1 * l2), -1.0, 1.0)
+    q3 = geo.knee * np.arccos(cos_knee)
+    psi = np.arctan2(-px, -z)
+    q2 = psi - np.arctan2(l2 * np.sin(q3), l1 + l2 * np.cos(q3))
+    return np.stack([q1, q2, q3], axis=-1)
+
+
+def leg_jacobian(q: np.ndarray, geo: LegGeometry = GEOMETRY) -> np.ndarray:
+    """d(foot position)/d(joint angles) in the trunk frame, shape (..., 4, 3, 3) with [..., xyz, joint]."""
+    q1, q2, q3 = q[..., 0], q[..., 1], q[..., 2]
+    s2, c2, s23, c23 = np.sin(q2), np.cos(q2), np.sin(q2 + q3), np.cos(q2 + q3)
+    z = -geo.thigh * c2 - geo.shank * c23
+    y = geo.side * geo.hfe_lateral
+    c1, s1 = np.cos(q1), np.sin(q1)
+    jac = np.zeros((*q.shape[:-1], 3, 3))
+    jac[..., 1, 0] = -y * s1 - z * c1
+    jac[..., 2, 0] = y * c1 - z * s1
+    for col, (dx, dz) in enumerate(
+        ((-geo.thigh * c2 - geo.shank * c23, geo.thigh * s2 + geo.shank * s23), (-geo.shank * c23, geo.shank * s23)),
+        start=1,
+    ):
+        jac[..., 0, col] = dx
+        jac[..., 1, col] = -dz * s1
+        jac[..., 2, col] = dz * c1
+    return jac
+
+
+def quat_to_mat(quat: np.ndarray) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) from MuJoCo quaternions (w, x, y, z)."""
+    w, x, y, z = (quat[..., i] for i in range(4))
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], axis=-1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], axis=-1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=-1),
+        ],
+        axis=-2,
+    )
+
+
+def yaw_pitch_roll(rot: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Z-Y-X Euler angles of trunk rotations (..., 3, 3); pitch > 0 is nose *down* (rotation about +y)."""
+    yaw = np.arctan2(rot[..., 1, 0], rot[..., 0, 0])
+    pitch = -np.arcsin(np.clip(rot[..., 2, 0], -1.0, 1.0))
+    roll = np.arctan2(rot[..., 2, 1], rot[..., 2, 2])
+    return yaw, pitch, roll
+
+
+def rot_z(angle: np.ndarray) -> np.ndarray:
+    """Rotations about the world z axis, shape (..., 3, 3)."""
+    c, s = np.cos(angle), np.sin(angle)
+    zero, one = np.zeros_like(angle), np.ones_like(angle)
+    return np.stack(
+        [np.stack([c, -s, zero], -1), np.stack([s, c, zero], -1), np.stack([zero, zero, one], -1)], axis=-2
+    )
