@@ -63,9 +63,13 @@ class FeatureExtractor:
         return np.column_stack([100.0 * height_m, incline_deg, self.cycle, self.phase])
 
 
-def normalise(features: np.ndarray) -> np.ndarray:
-    """Table units to [0, 1] by the table's min/max (clipped); NaN stays NaN."""
-    return np.clip((features - FEATURE_LOW) / (FEATURE_HIGH - FEATURE_LOW), 0.0, 1.0)
+def normalise(features: np.ndarray, columns: np.ndarray | None = None) -> np.ndarray:
+    """Table units to [0, 1] by the table's min/max (clipped); NaN stays NaN.
+
+    ``features`` holds all six columns, or only ``columns`` (indices into the table) when those are given.
+    """
+    low, high = (FEATURE_LOW, FEATURE_HIGH) if columns is None else (FEATURE_LOW[columns], FEATURE_HIGH[columns])
+    return np.clip((features - low) / (high - low), 0.0, 1.0)
 
 
 def policy_features(step_features: np.ndarray) -> np.ndarray:
@@ -81,7 +85,7 @@ def d_pref(features: np.ndarray, task: Task) -> np.ndarray:
 
     An unmeasured (NaN) feature counts as the largest error its normalised range allows.
     """
-    f = normalise(features[..., task.indices])
+    f = normalise(features[..., task.indices], task.indices)
     target = task.target_normalised
     err = np.where(np.isnan(f), np.maximum(target, 1.0 - target), np.abs(f - target))
     return err.sum(axis=-1) / np.sqrt(len(task.indices))

@@ -107,10 +107,12 @@ class QuadrupedEnv:
         self.q_default = self.stand_pose(0.50)
         self.last_action = np.zeros((num_envs, self.num_actions))
         self.episode_step = np.zeros(num_envs, dtype=np.int64)
+        self.last_qpos = np.zeros((num_envs, self.model.nq))
+        """Generalised positions at the end of the last step, before finished episodes were reset."""
         self.rng = np.random.default_rng(seed)
         self.reset()
         self.num_obs = self._observe().shape[1]
-        self.num_privileged = self._privileged(np.full((num_envs, 6), np.nan)).shape[1]
+        self.num_privileged = self.privileged(np.full((num_envs, 6), np.nan)).shape[1]
 
     # ------------------------------------------------------------------ resets
     @staticmethod
@@ -195,11 +197,12 @@ class QuadrupedEnv:
         fell = ~finite | body_touch[:, 0] | (height < 0.12) | (rot[:, 2, 2] < 0.5)
         time_out = ~fell & (self.episode_step >= self.episode_length)
         batch_step = self.episode_step - 1
+        self.last_qpos = qpos.copy()
         done_idx = np.flatnonzero(fell | time_out)
         self._reset_idx(done_idx)
         return StepBatch(
             obs=self._observe(),
-            privileged=self._privileged(features),
+            privileged=self.privileged(features),
             features=features,
             velocity=v_head[:, :2],
             yaw_deg=np.degrees(yaw),
@@ -233,7 +236,7 @@ class QuadrupedEnv:
         obs = np.concatenate(parts, axis=1)
         return np.nan_to_num(np.clip(obs, -100.0, 100.0), nan=0.0)
 
-    def _privileged(self, features: np.ndarray) -> np.ndarray:
+    def privileged(self, features: np.ndarray) -> np.ndarray:
         valid = ~np.isnan(features)
         norm = np.where(valid, normalise(np.nan_to_num(features)), 0.0)
         height = np.nan_to_num(self.state[:, self._qpos][:, 2:3])

@@ -1,0 +1,83 @@
+"""Hyper-parameters of Lagrangian PPO, in one documented dataclass, and the presets tiny / fast / paper."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, replace
+
+
+@dataclass(frozen=True)
+class LagrangianPPOConfig:
+    """Everything one policy's training depends on; a policy is reproducible from this and a seed."""
+
+    preset: str = "fast"
+    action_space: str = "gait"
+    """"gait": the policy modulates the gait controller (``trainer.sim.gait``); "joint": raw joint targets."""
+    num_envs: int = 256
+    """E, parallel environments."""
+    episode_length: int = 128
+    """T, steps per episode (2.56 s at 50 Hz)."""
+    num_steps_per_env: int = 32
+    """Rollout length per PPO iteration and environment."""
+    num_iterations: int = 70
+    """J, PPO iterations per policy."""
+    hidden_dims: tuple[int, ...] = (128, 64, 32)
+    """Actor and critic MLP sizes (legged_gym's flat ANYmal uses [128, 64, 32])."""
+    init_std: float = 0.3
+    num_learning_epochs: int = 3
+    num_mini_batches: int = 2
+    clip_param: float = 0.2
+    gamma: float = 0.99
+    lam: float = 0.95
+    value_loss_coef: float = 1.0
+    entropy_coef: float = 0.005
+    learning_rate: float = 1e-3
+    desired_kl: float = 0.01
+    max_grad_norm: float = 1.0
+    cost_limit: float = 10.0
+    """d: allowed out-of-margin steps per episode and constraint (Table policy_constraint)."""
+    lambda_lr: float = 0.02
+    """Dual ascent step of the Lagrange multipliers per unit of episode cost above the limit."""
+    lambda_init: float = 0.0
+    lambda_max: float = 10.0
+    alive_bonus: float = 1.0
+    """Added to every step's reward so that a reward of the form -distance never makes falling attractive."""
+    fall_penalty: float = 10.0
+    eval_episodes: int = 64
+    nthread: int | None = None
+    """Physics threads; None uses every core."""
+    torch_threads: int | None = None
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+PRESETS: dict[str, LagrangianPPOConfig] = {
+    "tiny": LagrangianPPOConfig(
+        preset="tiny",
+        num_envs=16,
+        num_steps_per_env=16,
+        num_iterations=4,
+        hidden_dims=(32, 32),
+        eval_episodes=8,
+        episode_length=64,
+    ),
+    "fast": LagrangianPPOConfig(),
+    "paper": LagrangianPPOConfig(
+        preset="paper",
+        action_space="joint",
+        num_envs=128,
+        num_steps_per_env=128,
+        num_iterations=300,
+        init_std=1.0,
+        num_learning_epochs=5,
+        num_mini_batches=4,
+        entropy_coef=0.01,
+    ),
+}
+
+
+def get_preset(name: str, **overrides: object) -> LagrangianPPOConfig:
+    """The preset called ``name`` with field overrides; unknown names raise a ValueError listing the choices."""
+    if name not in PRESETS:
+        raise ValueError(f"unknown preset {name!r}; choose one of: {', '.join(PRESETS)}")
+    return replace(PRESETS[name], **{k: v for k, v in overrides.items() if v is not None})

@@ -1,0 +1,103 @@
+"""Evaluation rollouts G(pi): one full episode per environment with the deterministic policy."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from trainer.features.extractor import d_pref, policy_features
+from trainer.features.tasks import FEATURE_NAMES, Task
+from trainer.rl.config import LagrangianPPOConfig
+from trainer.rl.constraints import CONSTRAINT_NAMES, step_costs
+from trainer.rl.policy import Policy
+from trainer.sim.env import QuadrupedEnv
+
+
+@dataclass
+class Rollout:
+    """Per-step records of E episodes of one policy, each cut at its end (fall or time-out)."""
+
+    features: np.ndarray
+    """(E, T, 6) per-step features in table units; NaN after an episode ended or before a measurement."""
+    qpos: np.ndarray
+    """(E, T, nq) generalised positions after each step, for rendering and replay."""
+    velocity_x: np.ndarray
+    """(E, T) forward velocity; NaN after the episode ended."""
+    costs: np.ndarray
+    """(E, 4) episode costs per constraint."""
+    fell: np.ndarray
+    """(E,) whether the episode ended in a fall."""
+    length: np.ndarray
+    """(E,) steps each episode lasted."""
+
+    @property
+    def episode_features(self) -> np.ndarray:
+        """f(pi) of each episode, (E, 6)."""
+        return policy_features(self.features)
+
+
+def generate_trajectories(
+    policy: Policy, cfg: LagrangianPPOConfig, episodes: int, seed: int, episode_length: int | None = None
+) -> Rollout:
+    """Roll out ``episodes`` episodes of ``policy`` in parallel, one per environment."""
+    length = episode_length or cfg.episode_length
+    with QuadrupedEnv(episodes, cfg.action_space, length, seed=seed, nthread=cfg.nthread) as env:
+        obs = env.reset()
+        features = np.full((episodes, length, 6), np.nan)
+        qpos = np.zeros((episodes, length, env.model.nq))
+        vx = np.full((episodes, length), np.nan)
+        costs = np.zeros((episodes, 4))
+        fell = np.zeros(episodes, dtype=bool)
+        ended = np.zeros(episodes, dtype=bool)
+        steps = np.zeros(episodes, dtype=np.int64)
+        for t in range(length):
+            running = ~ended
+            # Read the state before the step resets finished episodes: the replay must show the fall.
+            batch = env.step(policy(obs))
+            obs = batch.obs
+            features[running, t] = batch.features[running]
+            vx[running, t] = batch.velocity[running, 0]
+            qpos[:, t] = np.where(running[:, None], env.last_qpos, qpos[:, max(t - 1, 0)])
+            costs[running] += step_costs(batch, length)[running]
+            fell |= batch.fell & running
+            steps += running
+            ended |= batch.done
+            if ended.all():
+                break
+    return Rollout(features, qpos, vx, costs, fell, steps)
+
+
+@dataclass
+class Evaluation:
+    features: dict[str, float]
+    d_pref: float
+    mean_vx: float
+    constraint_satisfaction: float
+    fall_rate: float
+    episode_costs: dict[str, float]
+
+    def to_dict(self) -> dict:
+        return {
+            "features": self.features,
+            "d_pref": self.d_pref,
+            "mean_vx": self.mean_vx,
+            "constraint_satisfaction": self.constraint_satisfaction,
+            "fall_rate": self.fall_rate,
+            "episode_costs": self.episode_costs,
+        }
+
+
+def evaluate_policy(policy: Policy, cfg: LagrangianPPOConfig, task: Task, seed: int) -> Evaluation:
+    """The benchmark's metrics over ``cfg.eval_episodes`` fresh episodes (seeded apart from training)."""
+    roll = generate_trajectories(policy, cfg, cfg.eval_episodes, seed)
+    f_pi = np.nanmean(roll.episode_features, axis=0)
+    within = (roll.costs <= cfg.cost_limit).all(axis=1) & ~roll.fell
+    return Evaluation(
+        features=dict(zip(FEATURE_NAMES, np.round(f_pi, 3).tolist(), strict=True)),
+        d_pref=float(d_pref(f_pi, task)),
+        mean_vx=float(np.nanmean(roll.velocity_x)),
+        constraint_satisfaction=float(within.mean()),
+        fall_rate=float(roll.fell.mean()),
+        episode_costs=dict(zip(CONSTRAINT_NAMES, roll.costs.mean(axis=0).round(2).tolist(), strict=True)),
+    )

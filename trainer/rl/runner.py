@@ -1,0 +1,136 @@
+"""Train one policy from scratch with Lagrangian PPO (rsl_rl's PPO plus our multipliers and reward contract).
+
+rsl_rl's ``OnPolicyRunner.learn`` has no hook between rollout and update, where the dual step of the Lagrange
+multipliers belongs, so this module runs the same loop itself with rsl_rl's ``PPO`` (act, process_env_step,
+compute_returns, update), its ``MLPModel`` actor/critic and its ``RolloutStorage``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import io
+import random
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from rsl_rl.algorithms import PPO
+
+from trainer.rl.config import LagrangianPPOConfig
+from trainer.rl.constraints import CONSTRAINT_NAMES
+from trainer.rl.policy import Policy
+from trainer.rl.rewards import RewardFn
+from trainer.rl.vec_env import OBS_GROUPS, ConstrainedVecEnv
+from trainer.sim.env import QuadrupedEnv
+
+ProgressFn = Callable[[int, int, dict], None]
+"""Called after every PPO iteration with (iteration, total iterations, that iteration's statistics)."""
+
+
+@dataclass
+class TrainResult:
+    policy: Policy
+    env_steps: int
+    wall_s: float
+    history: list[dict] = field(default_factory=list)
+    """Per-iteration statistics: reward, episode costs, multipliers, fall rate, losses, seconds."""
+
+
+def seed_everything(seed: int) -> None:
+    random.seed(seed)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+
+
+def _rsl_cfg(cfg: LagrangianPPOConfig) -> dict:
+    model = {
+        "class_name": "MLPModel",
+        "hidden_dims": list(cfg.hidden_dims),
+        "activation": "elu",
+        "obs_normalization": True,
+    }
+    return {
+        "num_steps_per_env": cfg.num_steps_per_env,
+        "obs_groups": copy.deepcopy(OBS_GROUPS),
+        "multi_gpu": None,
+        "algorithm": {
+            "class_name": "PPO",
+            "num_learning_epochs": cfg.num_learning_epochs,
+            "num_mini_batches": cfg.num_mini_batches,
+            "clip_param": cfg.clip_param,
+            "gamma": cfg.gamma,
+            "lam": cfg.lam,
+            "value_loss_coef": cfg.value_loss_coef,
+            "entropy_coef": cfg.entropy_coef,
+            "learning_rate": cfg.learning_rate,
+            "max_grad_norm": cfg.max_grad_norm,
+            "schedule": "adaptive",
+            "desired_kl": cfg.desired_kl,
+        },
+        "actor": {
+            **model,
+            "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": cfg.init_std, "std_type": "scalar"},
+        },
+        "critic": dict(model),
+    }
+
+
+def train_policy(
+    cfg: LagrangianPPOConfig,
+    reward_fn: RewardFn,
+    seed: int,
+    progress: ProgressFn | None = None,
+) -> TrainResult:
+    """A new policy trained from scratch (fresh weights, fresh environments) on ``reward_fn``."""
+    start = time.perf_counter()
+    seed_everything(seed)
+    if cfg.torch_threads:
+        torch.set_num_threads(cfg.torch_threads)
+    env = QuadrupedEnv(
+        cfg.num_envs, cfg.action_space, cfg.episode_length, seed=seed, nthread=cfg.nthread
+    )
+    try:
+        vec = ConstrainedVecEnv(env, reward_fn, cfg)
+        with contextlib.redirect_stdout(io.StringIO()):  # rsl_rl prints the model summaries
+            alg = PPO.construct_algorithm(vec.get_observations(), vec, _rsl_cfg(cfg), "cpu")
+        obs = vec.get_observations()
+        alg.train_mode()
+        history: list[dict] = []
+        env_steps = 0
+        for it in range(cfg.num_iterations):
+            t0 = time.perf_counter()
+            reward_sum, falls = 0.0, 0
+            with torch.inference_mode():
+                for _ in range(cfg.num_steps_per_env):
+                    actions = alg.act(obs)
+                    obs, rewards, dones, extras = vec.step(actions)
+                    alg.process_env_step(obs, rewards, dones, extras)
+                    reward_sum += float(rewards.sum())
+                    falls += int(vec.last_batch.fell.sum())
+                alg.compute_returns(obs)
+            t1 = time.perf_counter()
+            losses = alg.update()
+            episode_costs, lambdas = vec.update_multipliers()
+            steps = cfg.num_envs * cfg.num_steps_per_env
+            env_steps += steps
+            stats = {
+                "iteration": it,
+                "reward": reward_sum / steps,
+                "fall_rate_per_episode": falls / steps * cfg.episode_length,
+                "episode_costs": dict(zip(CONSTRAINT_NAMES, episode_costs.round(3).tolist(), strict=True)),
+                "lambdas": dict(zip(CONSTRAINT_NAMES, lambdas.round(4).tolist(), strict=True)),
+                "losses": losses,
+                "rollout_s": t1 - t0,
+                "update_s": time.perf_counter() - t1,
+            }
+            history.append(stats)
+            if progress is not None:
+                progress(it + 1, cfg.num_iterations, stats)
+        meta = {"config": cfg.to_dict(), "seed": seed, "num_obs": env.num_obs, "num_actions": env.num_actions}
+        policy = Policy.from_actor(alg.get_policy(), meta)
+        return TrainResult(policy, env_steps, time.perf_counter() - start, history)
+    finally:
+        env.close()

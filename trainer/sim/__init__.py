@@ -1,0 +1,1 @@
+"""The simulated quadruped: MJCF model, leg kinematics, gait controller, batched environment."""
