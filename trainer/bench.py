@@ -44,7 +44,7 @@ def bench_train(
     raw_rate, physics_rate = raw_rollout_rate(cfg)
     bar = tqdm(total=cfg.num_iterations, desc=f"train {preset}/{task.name}", unit="it", leave=False)
 
-    def progress(it: int, total: int, stats: dict) -> None:
+    def progress(_it: int, _total: int, stats: dict) -> None:
         bar.update(1)
         bar.set_postfix(reward=f"{stats['reward']:.3f}", falls=f"{stats['fall_rate_per_episode']:.2f}")
 
@@ -65,11 +65,10 @@ def bench_train(
         "raw_physics_steps_per_s": round(physics_rate, 1),
         "throughput_ratio": round(result.env_steps / result.wall_s / raw_rate, 3),
         "update_share": round(
-            sum(h["update_s"] for h in result.history)
-            / sum(h["update_s"] + h["rollout_s"] for h in result.history),
+            sum(h["update_s"] for h in result.history) / sum(h["update_s"] + h["rollout_s"] for h in result.history),
             3,
         ),
-        **{k: v for k, v in evaluation.to_dict().items()},
+        **evaluation.to_dict(),
         "final_lambdas": result.history[-1]["lambdas"],
     }
     if video is not None:

@@ -45,7 +45,9 @@ class FeatureExtractor:
         self.cycle[idx] = np.nan
         self.phase[idx] = np.nan
 
-    def update(self, time: np.ndarray, contact: np.ndarray, height_m: np.ndarray, incline_deg: np.ndarray) -> np.ndarray:
+    def update(
+        self, time: np.ndarray, contact: np.ndarray, height_m: np.ndarray, incline_deg: np.ndarray
+    ) -> np.ndarray:
         """Features (N, 6) in table units at episode time ``time`` (N,) given foot contacts (N, 4)."""
         touchdown = contact & ~self.prev_contact & (self.air_steps >= self.min_air_steps)
         self.air_steps = np.where(contact, 0, self.air_steps + 1)

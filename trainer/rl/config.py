@@ -35,7 +35,7 @@ class LagrangianPPOConfig:
     max_grad_norm: float = 1.0
     cost_limit: float = 10.0
     """d: allowed out-of-margin steps per episode and constraint (Table policy_constraint)."""
-    lambda_lr: float = 0.02
+    lambda_lr: float = 0.005
     """Dual ascent step of the Lagrange multipliers per unit of episode cost above the limit."""
     lambda_init: float = 0.0
     lambda_max: float = 10.0

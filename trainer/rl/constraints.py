@@ -5,8 +5,8 @@ lambda_k <- clip(lambda_k + lr * (J_k - d), 0, lambda_max), where J_k is the epi
 d = 10 steps. The policy then maximises (r - sum_k lambda_k c_k) / (1 + sum_k lambda_k), which keeps the reward
 scale fixed as the multipliers grow.
 
-A fall ends the episode; it is charged as an absorbing state of the collision constraint: every remaining step of
-the episode counts as a collision, so a policy cannot escape a cost by falling.
+A fall ends the episode; it is charged as an absorbing state that violates every constraint: each remaining step
+of the episode counts against each budget, so a policy can never escape costs by falling.
 """
 
 from __future__ import annotations
@@ -41,12 +41,12 @@ def constraint_values(batch: StepBatch) -> np.ndarray:
 
 
 def step_costs(batch: StepBatch, episode_length: int) -> np.ndarray:
-    """Indicator costs (N, 4) of one step; a fall adds the rest of the episode to the collision cost."""
+    """Indicator costs (N, 4) of one step; a fall adds the rest of the episode to every constraint."""
     targets = np.array([c.target for c in CONSTRAINTS])
     margins = np.array([c.margin for c in CONSTRAINTS])
     costs = (np.abs(constraint_values(batch) - targets) > margins).astype(np.float64)
     remaining = np.maximum(episode_length - 1 - batch.episode_step, 0)
-    costs[:, 3] += np.where(batch.fell, remaining, 0.0)
+    costs += np.where(batch.fell, remaining, 0.0)[:, None]
     return costs
 
 

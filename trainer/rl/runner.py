@@ -89,9 +89,7 @@ def train_policy(
     seed_everything(seed)
     if cfg.torch_threads:
         torch.set_num_threads(cfg.torch_threads)
-    env = QuadrupedEnv(
-        cfg.num_envs, cfg.action_space, cfg.episode_length, seed=seed, nthread=cfg.nthread
-    )
+    env = QuadrupedEnv(cfg.num_envs, cfg.action_space, cfg.episode_length, seed=seed, nthread=cfg.nthread)
     try:
         vec = ConstrainedVecEnv(env, reward_fn, cfg)
         with contextlib.redirect_stdout(io.StringIO()):  # rsl_rl prints the model summaries
@@ -102,13 +100,14 @@ def train_policy(
         env_steps = 0
         for it in range(cfg.num_iterations):
             t0 = time.perf_counter()
-            reward_sum, falls = 0.0, 0
+            reward_sum, task_sum, falls = 0.0, 0.0, 0
             with torch.inference_mode():
                 for _ in range(cfg.num_steps_per_env):
                     actions = alg.act(obs)
                     obs, rewards, dones, extras = vec.step(actions)
                     alg.process_env_step(obs, rewards, dones, extras)
                     reward_sum += float(rewards.sum())
+                    task_sum += float(vec.last_task_reward.sum())
                     falls += int(vec.last_batch.fell.sum())
                 alg.compute_returns(obs)
             t1 = time.perf_counter()
@@ -119,6 +118,7 @@ def train_policy(
             stats = {
                 "iteration": it,
                 "reward": reward_sum / steps,
+                "task_reward": task_sum / steps,
                 "fall_rate_per_episode": falls / steps * cfg.episode_length,
                 "episode_costs": dict(zip(CONSTRAINT_NAMES, episode_costs.round(3).tolist(), strict=True)),
                 "lambdas": dict(zip(CONSTRAINT_NAMES, lambdas.round(4).tolist(), strict=True)),

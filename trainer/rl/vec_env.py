@@ -35,6 +35,8 @@ class ConstrainedVecEnv(VecEnv):
         self._cost_sum = np.zeros(len(CONSTRAINTS))
         self._steps = 0
         self.last_batch: StepBatch | None = None
+        self.last_task_reward = np.zeros(self.num_envs)
+        """The caller's reward of the last step, before the alive bonus, fall penalty and multipliers."""
 
     @property
     def episode_length_buf(self) -> torch.Tensor:
@@ -57,7 +59,8 @@ class ConstrainedVecEnv(VecEnv):
         batch = self.env.step(actions.numpy())
         self.last_batch = batch
         cfg = self.train_cfg
-        reward = np.asarray(self.reward_fn(batch), dtype=np.float64) + cfg.alive_bonus
+        self.last_task_reward = np.asarray(self.reward_fn(batch), dtype=np.float64)
+        reward = self.last_task_reward + cfg.alive_bonus
         reward = np.where(batch.fell, reward - cfg.fall_penalty, reward)
         costs = step_costs(batch, self.env.episode_length)
         self._cost_sum += costs.sum(axis=0)

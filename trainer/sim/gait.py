@@ -39,8 +39,9 @@ class GaitControllerConfig:
     kp: float = 200.0
     """Actuator stiffness [N m/rad]; must match the MJCF so that tau/Kp is the right offset."""
     duty: float = 0.5
-    swing_height: float = 0.06
-    """Swing apex [m]; 0.10 m fell in the probe, so it stays low."""
+    swing_height: float = 0.08
+    """Swing apex [m]. The probe fell at 0.10 m; here 0.06 m scuffed and capped the speed near 0.75 m/s, while
+    0.08 m walked at 0.86 m/s with 2 % falls (64 envs, zero action, 2.56 s)."""
     height_range: tuple[float, float, float] = (0.25, 0.52, 0.65)
     """Body height command [m]: (action -1, action 0, action +1). Neutral is not a task target on purpose."""
     incline_range_deg: float = 12.0
@@ -62,6 +63,7 @@ class GaitControllerConfig:
     """Share of a leg's phase error to its commanded offset removed per step."""
     heading_gain: float = 1.0
     """Yaw-rate command per radian of heading error."""
+
     raibert_gain: tuple[float, float] = (0.05, 0.1)
     height_pd: tuple[float, float] = (3000.0, 200.0)
     pitch_pd: tuple[float, float] = (300.0, 30.0)
@@ -164,9 +166,10 @@ class GaitController:
         v_act_y = v_head[:, 1:2] + omega_world[:, 2:3] * hip_lev[..., 0]
 
         t_stance = c.duty * self.cycle[:, None]
-        stance = self.stance()
-        s = np.where(stance, self.phase / c.duty, 0.0)
-        u = np.where(stance, 0.0, (self.phase - c.duty) / (1.0 - c.duty))
+        phase = self.phase
+        stance = phase < c.duty
+        s = np.where(stance, phase / c.duty, 0.0)
+        u = np.where(stance, 0.0, (phase - c.duty) / (1.0 - c.duty))
         smooth = u * u * (3.0 - 2.0 * u)
 
         x_lift = -v_leg_x * t_stance / 2

@@ -1,0 +1,108 @@
+"""Lagrange multipliers, constraint costs and a real tiny-preset training run."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from trainer.features import get_task
+from trainer.rl import FeatureTargetReward, LagrangeMultipliers, Policy, get_preset, train_policy
+from trainer.rl.constraints import step_costs
+from trainer.rl.evaluate import evaluate_policy, generate_trajectories
+from trainer.sim.env import StepBatch
+
+
+def test_multiplier_rises_above_budget_and_falls_back_below():
+    lag = LagrangeMultipliers(2, cost_limit=10.0, lr=0.1)
+    for _ in range(3):
+        lag.update(np.array([30.0, 0.0]))
+    assert lag.values[0] == pytest.approx(6.0)  # 3 steps of 0.1 * (30 - 10)
+    assert lag.values[1] == 0.0  # never negative
+    peak = lag.values[0]
+    lag.update(np.array([4.0, 0.0]))
+    assert lag.values[0] == pytest.approx(peak - 0.1 * 6.0)
+    for _ in range(100):
+        lag.update(np.array([0.0, 0.0]))
+    assert lag.values[0] == 0.0
+
+
+def test_penalised_reward_by_hand():
+    lag = LagrangeMultipliers(2, cost_limit=10.0, lr=0.1)
+    lag.values = np.array([1.0, 3.0])
+    reward = lag.penalise(np.array([2.0]), np.array([[1.0, 1.0]]))
+    assert reward == pytest.approx([(2.0 - 4.0) / 5.0])
+
+
+def _batch(**overrides) -> StepBatch:
+    n = 3
+    base = {
+        "obs": np.zeros((n, 1)),
+        "privileged": np.zeros((n, 1)),
+        "features": np.zeros((n, 6)),
+        "velocity": np.array([[1.0, 0.0], [1.3, -0.25], [0.9, 0.1]]),
+        "yaw_deg": np.array([0.0, 12.0, -5.0]),
+        "collisions": np.array([0, 1, 0]),
+        "foot_contact": np.ones((n, 4), dtype=bool),
+        "fell": np.array([False, False, True]),
+        "time_out": np.zeros(n, dtype=bool),
+        "episode_step": np.array([5, 5, 100]),
+    }
+    base.update(overrides)
+    return StepBatch(**base)
+
+
+def test_indicator_costs_and_a_fall_charges_the_rest_of_the_episode():
+    costs = step_costs(_batch(), episode_length=128)
+    assert costs[0] == pytest.approx([0, 0, 0, 0])
+    assert costs[1] == pytest.approx([1, 1, 1, 1])
+    assert costs[2] == pytest.approx([27, 27, 27, 27])  # within margins, but 27 steps were left
+
+
+def test_short_training_run_improves_its_return_and_checkpoint_round_trips(tmp_path):
+    # 128 robots for 24 iterations (about 10 s). The multipliers are held at zero so that the return is the
+    # task reward the policy optimises; four iterations of 32 steps cover one 128-step episode, so the first
+    # and last four iterations see the same parts of an episode.
+    cfg = get_preset("fast", num_envs=128, num_iterations=24, lambda_lr=0.0, nthread=2)
+    result = train_policy(cfg, FeatureTargetReward(get_task("crawl")), seed=0)
+    rewards = [h["task_reward"] for h in result.history]
+    assert np.mean(rewards[-4:]) > np.mean(rewards[:4]) + 0.02
+    assert result.env_steps == cfg.num_envs * cfg.num_steps_per_env * cfg.num_iterations
+    path = result.policy.save(tmp_path / "policy.pt")
+    loaded = Policy.load(path)
+    obs = np.random.default_rng(0).normal(size=(5, result.policy.meta["num_obs"]))
+    assert np.array_equal(loaded(obs), result.policy(obs))
+    assert loaded.meta["config"]["preset"] == "tiny"
+
+
+def test_training_is_reproducible_under_a_seed(tiny_cfg):
+    cfg = replace(tiny_cfg, num_iterations=2)
+    reward = FeatureTargetReward(get_task("posture"))
+    a, b = train_policy(cfg, reward, seed=7), train_policy(cfg, reward, seed=7)
+    obs = np.random.default_rng(1).normal(size=(4, a.policy.meta["num_obs"]))
+    assert np.array_equal(a.policy(obs), b.policy(obs))
+
+
+def test_evaluation_reports_benchmark_metrics(tiny_cfg):
+    cfg = replace(tiny_cfg, num_iterations=1)
+    task = get_task("posture")
+    result = train_policy(cfg, FeatureTargetReward(task), seed=0)
+    ev = evaluate_policy(result.policy, cfg, task, seed=1)
+    assert 0.0 <= ev.constraint_satisfaction <= 1.0 and 0.0 <= ev.fall_rate <= 1.0
+    assert set(ev.features) == {
+        "body_height",
+        "body_incline",
+        "gait_cycle_fl",
+        "phase_fl_fr",
+        "phase_fl_rl",
+        "phase_fl_rr",
+    }
+    assert 25.0 < ev.features["body_height"] < 65.0
+    roll = generate_trajectories(result.policy, cfg, episodes=2, seed=3)
+    assert roll.qpos.shape[:2] == (2, cfg.episode_length)
+
+
+def test_unknown_preset_lists_choices():
+    with pytest.raises(ValueError, match="tiny, fast, paper"):
+        get_preset("huge")
