@@ -73,7 +73,7 @@ def test_short_training_run_improves_its_return_and_checkpoint_round_trips(tmp_p
     loaded = Policy.load(path)
     obs = np.random.default_rng(0).normal(size=(5, result.policy.meta["num_obs"]))
     assert np.array_equal(loaded(obs), result.policy(obs))
-    assert loaded.meta["config"]["preset"] == "tiny"
+    assert loaded.meta["config"]["preset"] == "fast"
 
 
 def test_training_is_reproducible_under_a_seed(tiny_cfg):
