@@ -82,14 +82,17 @@ def policy_features(step_features: np.ndarray) -> np.ndarray:
     return np.where(count > 0, total / np.maximum(count, 1), np.nan)
 
 
-def d_pref(features: np.ndarray, task: Task) -> np.ndarray:
+def d_pref(features: np.ndarray, task: Task, unmeasured: str = "worst") -> np.ndarray:
     """Eq. d_pref: (1/sqrt|f|) sum_k |f_k - f*_k| on normalised task features; features in table units (..., 6).
 
-    An unmeasured (NaN) feature counts as the largest error its normalised range allows.
+    An unmeasured (NaN) feature counts as the largest error its normalised range allows (``unmeasured="worst"``,
+    for f(pi) of a whole episode) or as no error (``"ignore"``, for per-step rewards: every episode starts with
+    unmeasured gait features, and charging them would reward hurrying the first touchdowns).
     """
     f = normalise(features[..., task.indices], task.indices)
     target = task.target_normalised
-    err = np.where(np.isnan(f), np.maximum(target, 1.0 - target), np.abs(f - target))
+    missing = np.maximum(target, 1.0 - target) if unmeasured == "worst" else 0.0
+    err = np.where(np.isnan(f), missing, np.abs(f - target))
     return err.sum(axis=-1) / np.sqrt(len(task.indices))
 
 

@@ -23,6 +23,9 @@ class LagrangianPPOConfig:
     hidden_dims: tuple[int, ...] = (128, 64, 32)
     """Actor and critic MLP sizes (legged_gym's flat ANYmal uses [128, 64, 32])."""
     init_std: float = 0.3
+    """Initial exploration noise of the most explored action; the environment scales the others."""
+    init_output_scale: float = 0.01
+    """Scale of the actor's initial last layer, so that a fresh policy starts near action 0 (as in cleanrl)."""
     num_learning_epochs: int = 3
     num_mini_batches: int = 2
     clip_param: float = 0.2
@@ -39,6 +42,9 @@ class LagrangianPPOConfig:
     """Dual ascent step of the Lagrange multipliers per unit of episode cost above the limit."""
     lambda_init: float = 0.0
     lambda_max: float = 10.0
+    cost_hinge: float = 0.0
+    """Weight of the distance-beyond-margin term added to the indicator cost in the policy's penalty
+    (``trainer.rl.constraints.step_costs``); 0 is the paper's plain indicator."""
     alive_bonus: float = 1.0
     """Added to every step's reward so that a reward of the form -distance never makes falling attractive."""
     fall_penalty: float = 10.0

@@ -20,10 +20,10 @@ RewardFn = Callable[[StepBatch], np.ndarray]
 
 
 class FeatureTargetReward:
-    """The benchmark's stand-in for R_H: -d_pref of each step's features to the task's target f*."""
+    """The benchmark's stand-in for R_H: -d_pref of each step's measured features to the task's target f*."""
 
     def __init__(self, task: Task) -> None:
         self.task = task
 
     def __call__(self, batch: StepBatch) -> np.ndarray:
-        return -d_pref(batch.features, self.task)
+        return -d_pref(batch.features, self.task, unmeasured="ignore")

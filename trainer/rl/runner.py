@@ -94,6 +94,13 @@ def train_policy(
         vec = ConstrainedVecEnv(env, reward_fn, cfg)
         with contextlib.redirect_stdout(io.StringIO()):  # rsl_rl prints the model summaries
             alg = PPO.construct_algorithm(vec.get_observations(), vec, _rsl_cfg(cfg), "cpu")
+        with torch.no_grad():
+            # Start at the controller's nominal gait (action 0) with per-dimension exploration noise; a random
+            # last layer would start every policy at a random gait, most of which break the constraints.
+            last = [m for m in alg.actor.mlp.modules() if isinstance(m, torch.nn.Linear)][-1]
+            last.weight.mul_(cfg.init_output_scale)
+            last.bias.zero_()
+            alg.actor.distribution.std_param.copy_(torch.as_tensor(cfg.init_std * env.exploration))
         obs = vec.get_observations()
         alg.train_mode()
         history: list[dict] = []

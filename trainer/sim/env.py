@@ -5,10 +5,13 @@ measured (features, constraint quantities, contacts). Rewards and costs are the 
 (``trainer.rl``), so that R_H and R_D plug in without touching the simulation.
 
 How an episode starts, and why: the paper's velocity constraint allows 10 out-of-margin steps in a 128-step
-episode (0.2 s), less than a standing robot needs to reach 1 m/s. Episodes therefore start in motion: the trunk at
-a random height in ``init_height`` moving forward at ``init_speed`` m/s, feet on the ground under the hips and the
-gait clock at a random phase, so that the budget measures how well a policy holds the speed, not how fast it
-accelerates.
+episode (0.2 s), less than a standing robot needs to reach 1 m/s. Episodes therefore start *walking*. When the
+policy drives the gait controller, the environment first lets every robot walk for ``warmup_steps`` from a
+planted start (trunk at a random height in ``init_height`` moving at ``init_speed`` m/s, feet under the hips, the
+gait clock at a random phase) with random constant height, incline and cycle commands, and keeps the states of
+the robots still up as a pool of start states (with the controller's clock and filters); each episode starts
+from one of them, turned to heading 0 at the origin. A planted start alone cost about 40 of the 128 steps in
+the velocity budget: the robot first brakes to 0.4 m/s. Joint-space policies start planted.
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ import numpy as np
 from mujoco import rollout
 
 from trainer.features.extractor import FeatureExtractor, normalise
-from trainer.sim.gait import N_GAIT_ACTIONS, GaitController, GaitControllerConfig
+from trainer.sim.gait import GAIT_EXPLORATION, N_GAIT_ACTIONS, GaitController, GaitControllerConfig
 from trainer.sim.kinematics import GEOMETRY, leg_ik, quat_to_mat, rot_z, yaw_pitch_roll
 
 MODEL_PATH = Path(__file__).parent / "assets" / "quadruped.xml"
@@ -73,6 +76,7 @@ class QuadrupedEnv:
         init_speed: tuple[float, float] = (0.9, 1.1),
         init_height: tuple[float, float] = (0.40, 0.55),
         contact_threshold: float = 5.0,
+        warmup_steps: int = 75,
         model_path: Path | str = MODEL_PATH,
         gait_config: GaitControllerConfig | None = None,
     ) -> None:
@@ -104,12 +108,17 @@ class QuadrupedEnv:
         self.controller = GaitController(num_envs, gait_config or GaitControllerConfig(dt=self.dt))
         self.extractor = FeatureExtractor(num_envs, self.dt)
         self.num_actions = N_GAIT_ACTIONS if action_space == "gait" else self.model.nu
+        self.exploration = GAIT_EXPLORATION if action_space == "gait" else np.ones(self.num_actions)
+        """Relative initial exploration noise of each action dimension (the largest is 1)."""
         self.q_default = self.stand_pose(0.50)
         self.last_action = np.zeros((num_envs, self.num_actions))
         self.episode_step = np.zeros(num_envs, dtype=np.int64)
         self.last_qpos = np.zeros((num_envs, self.model.nq))
         """Generalised positions at the end of the last step, before finished episodes were reset."""
         self.rng = np.random.default_rng(seed)
+        self._starts: tuple[np.ndarray, dict[str, np.ndarray]] | None = None
+        if action_space == "gait" and warmup_steps > 0:
+            self._starts = self._walking_starts(warmup_steps)
         self.reset()
         self.num_obs = self._observe().shape[1]
         self.num_privileged = self.privileged(np.full((num_envs, 6), np.nan)).shape[1]
@@ -131,10 +140,48 @@ class QuadrupedEnv:
         self._reset_idx(np.arange(self.num_envs))
         return self._observe()
 
+    def _walking_starts(self, steps: int) -> tuple[np.ndarray, dict[str, np.ndarray]] | None:
+        """States of robots that walked ``steps`` steps from a planted start without falling, and their clocks."""
+        everyone = np.arange(self.num_envs)
+        self._planted_reset(everyone)
+        action = np.zeros((self.num_envs, self.num_actions))
+        action[:, :3] = self.rng.uniform(-0.5, 0.5, size=(self.num_envs, 3))
+        up = np.ones(self.num_envs, dtype=bool)
+        for _ in range(steps):
+            self.physics_step(self._joint_targets(action))
+            qpos = self.state[:, self._qpos]
+            up &= np.isfinite(self.state).all(axis=1) & (qpos[:, 2] > 0.2) & (quat_to_mat(qpos[:, 3:7])[:, 2, 2] > 0.7)
+        keep = np.flatnonzero(up)
+        if len(keep) == 0:
+            return None
+        return self.state[keep].copy(), self.controller.snapshot(keep)
+
     def _reset_idx(self, idx: np.ndarray) -> None:
-        n = len(idx)
-        if n == 0:
+        if len(idx) == 0:
             return
+        if self._starts is None:
+            self._planted_reset(idx)
+        else:
+            states, clocks = self._starts
+            rows = self.rng.integers(len(states), size=len(idx))
+            s = states[rows].copy()
+            qpos, qvel = s[:, self._qpos], s[:, self._qvel]
+            yaw, _, _ = yaw_pitch_roll(quat_to_mat(qpos[:, 3:7]))
+            half = -yaw / 2  # turn to heading 0: q <- q_z(-yaw) * q, and the world-frame velocity with it
+            w, x, y, z = qpos[:, 3], qpos[:, 4], qpos[:, 5], qpos[:, 6]
+            c, sn = np.cos(half), np.sin(half)
+            qpos[:, 3:7] = np.column_stack([c * w - sn * z, c * x - sn * y, c * y + sn * x, c * z + sn * w])
+            qvel[:, 0:3] = np.einsum("nij,nj->ni", rot_z(-yaw), qvel[:, 0:3])
+            qpos[:, 0:2] = 0.0
+            s[:, self._qpos], s[:, self._qvel] = qpos, qvel
+            self.state[idx] = s
+            self.controller.restore(idx, {k: v[rows] for k, v in clocks.items()})
+        self.extractor.reset(idx, contact=np.ones((len(idx), 4), dtype=bool))
+        self.last_action[idx] = 0.0
+        self.episode_step[idx] = 0
+
+    def _planted_reset(self, idx: np.ndarray) -> None:
+        n = len(idx)
         height = self.rng.uniform(*self.init_height, size=n)
         speed = self.rng.uniform(*self.init_speed, size=n)
         s = np.zeros((n, self.nstate))
@@ -148,9 +195,6 @@ class QuadrupedEnv:
         s[:, self._qvel] = qvel
         self.state[idx] = s
         self.controller.reset(idx, height, self.rng.uniform(0.0, 1.0, size=n))
-        self.extractor.reset(idx, contact=np.ones((n, 4), dtype=bool))
-        self.last_action[idx] = 0.0
-        self.episode_step[idx] = 0
 
     # ------------------------------------------------------------------ stepping
     def _joint_targets(self, action: np.ndarray) -> np.ndarray:

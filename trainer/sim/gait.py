@@ -57,13 +57,23 @@ class GaitControllerConfig:
     swing_height_range: float = 0.03
     residual_range: float = 0.04
     """Per-foot position residual [m] at action +-1."""
-    smoothing: float = 0.25
-    """First-order filter gain per step on commanded gait parameters (time constant about 4 steps)."""
+    smoothing: float = 0.5
+    """First-order filter gain per step on commanded gait parameters (time constant about 1.5 steps)."""
     phase_coupling: float = 0.3
     """Share of a leg's phase error to its commanded offset removed per step."""
     heading_gain: float = 1.0
     """Yaw-rate command per radian of heading error."""
 
+    yaw_rate_gain: float = 30.0
+    """Yaw moment per rad/s of yaw-rate error, from lateral foot forces [N m s/rad]."""
+    speed_integral: float = 1.0
+    """Integral gain [1/s] from forward-speed error to the stance sweep speed. Position-controlled legs lag
+    their targets, so sweeping at the commanded speed walks slower than commanded; the integrator finds the
+    sweep speed that walks at the command, per robot and gait."""
+    sweep_bias_init: float = 0.4
+    """Sweep-speed excess [m/s] each episode starts with: the integrator's typical value at 1 m/s."""
+    friction_share: float = 0.5
+    """Lateral feed-forward forces are capped at this share of each foot's normal force."""
     raibert_gain: tuple[float, float] = (0.05, 0.1)
     height_pd: tuple[float, float] = (3000.0, 200.0)
     pitch_pd: tuple[float, float] = (300.0, 30.0)
@@ -74,6 +84,10 @@ class GaitControllerConfig:
 
 N_GAIT_ACTIONS = 10 + 12
 """height, incline, cycle, 3 phase offsets, vx, vy, yaw rate, swing height, then 4 x (x, y, z) residuals."""
+GAIT_EXPLORATION = np.array([1.0, 1.0, 0.7, 0.3, 0.3, 0.3, 0.7, 0.7, 0.7, 0.5] + [0.3] * 12)
+"""Relative exploration noise per action. The policy's Gaussian noise is drawn afresh every step, and a phase
+offset or foot residual that jitters by the noise of a body-height command shakes the gait apart: with equal
+noise the stochastic policy spent 124 of 128 steps outside the velocity margin."""
 
 
 def _piecewise(a: np.ndarray, lo_mid_hi: tuple[float, float, float]) -> np.ndarray:
@@ -93,6 +107,7 @@ class GaitController:
         self.incline = np.zeros(num_envs)
         self.cycle = np.zeros(num_envs)
         self.offsets = np.zeros((num_envs, 3))
+        self.sweep_bias = np.zeros(num_envs)
         self.reset(np.arange(num_envs), np.full(num_envs, self.cfg.height_range[1]), np.zeros(num_envs))
 
     def reset(self, idx: np.ndarray, height: np.ndarray, clock: np.ndarray) -> None:
@@ -102,8 +117,20 @@ class GaitController:
         self.incline[idx] = 0.0
         self.cycle[idx] = c.cycle_range[1]
         self.offsets[idx] = c.neutral_offsets
+        self.sweep_bias[idx] = c.sweep_bias_init
         off = np.concatenate([np.zeros((len(idx), 1)), self.offsets[idx]], axis=1)
         self.phase[idx] = (clock[:, None] - off) % 1.0
+
+    _STATE = ("phase", "height", "incline", "cycle", "offsets", "sweep_bias")
+
+    def snapshot(self, idx: np.ndarray) -> dict[str, np.ndarray]:
+        """Copies of the given environments' controller state (clocks and filtered commands)."""
+        return {name: getattr(self, name)[idx].copy() for name in self._STATE}
+
+    def restore(self, idx: np.ndarray, snap: dict[str, np.ndarray]) -> None:
+        """Put a snapshot's rows into the given environments."""
+        for name in self._STATE:
+            getattr(self, name)[idx] = snap[name]
 
     def targets(self, action: np.ndarray) -> dict[str, np.ndarray]:
         """Commanded quantities for one step from a raw policy action of shape (N, N_GAIT_ACTIONS)."""
@@ -158,9 +185,10 @@ class GaitController:
         omega_world = np.einsum("nij,nj->ni", rot, ang_vel_body)
 
         yaw_rate = -c.heading_gain * yaw + cmd["yaw_rate"]
+        self.sweep_bias = np.clip(self.sweep_bias + c.speed_integral * c.dt * (cmd["vx"] - v_head[:, 0]), -0.5, 1.0)
         # Hip positions in the levelled frame decide each leg's share of the turning sweep.
         hip_lev = np.einsum("nij,lj->nli", r_pr, geo.haa)
-        v_leg_x = cmd["vx"][:, None] - yaw_rate[:, None] * hip_lev[..., 1]
+        v_leg_x = (cmd["vx"] + self.sweep_bias)[:, None] - yaw_rate[:, None] * hip_lev[..., 1]
         v_leg_y = cmd["vy"][:, None] + yaw_rate[:, None] * hip_lev[..., 0]
         v_act_x = v_head[:, 0:1] - omega_world[:, 2:3] * hip_lev[..., 1]
         v_act_y = v_head[:, 1:2] + omega_world[:, 2:3] * hip_lev[..., 0]
@@ -193,22 +221,31 @@ class GaitController:
         q_leg = leg_ik(foot_body)
 
         # Stance-force feed-forward: weight share plus height, pitch and roll PD, as ground reaction forces.
-        n_stance = stance.sum(axis=1, keepdims=True)
-        share = np.where(stance, 1.0 / np.maximum(n_stance, 1), 0.0)
+        # The clock's stance legs carry the feed-forward even before they touch down: loading only the feet
+        # measured on the ground made 84 % of 64 robots fall within 2.56 s, against 3 % this way.
+        loaded = stance
+        n_loaded = loaded.sum(axis=1, keepdims=True)
+        share = np.where(loaded, 1.0 / np.maximum(n_loaded, 1), 0.0)
         vz = lin_vel_world[:, 2]
         f_total = c.mass * c.gravity + c.height_pd[0] * (self.height - height) - c.height_pd[1] * vz
         incline = -pitch
         m_pitch = c.pitch_pd[0] * (self.incline - incline) + c.pitch_pd[1] * ang_vel_body[:, 1]
         m_roll = c.roll_pd[0] * (0.0 - roll) - c.roll_pd[1] * ang_vel_body[:, 0]
-        hx = np.where(stance, hip_lev[..., 0], 0.0)
-        hy = np.where(stance, hip_lev[..., 1], 0.0)
-        hx_c = np.where(stance, hx - (hx * share).sum(axis=1, keepdims=True), 0.0)
-        hy_c = np.where(stance, hy - (hy * share).sum(axis=1, keepdims=True), 0.0)
+        hx = np.where(loaded, hip_lev[..., 0], 0.0)
+        hy = np.where(loaded, hip_lev[..., 1], 0.0)
+        hx_c = np.where(loaded, hx - (hx * share).sum(axis=1, keepdims=True), 0.0)
+        hy_c = np.where(loaded, hy - (hy * share).sum(axis=1, keepdims=True), 0.0)
         fz = share * f_total[:, None]
         fz += m_pitch[:, None] * hx_c / np.maximum((hx_c**2).sum(axis=1, keepdims=True), 1e-3)
         fz += m_roll[:, None] * hy_c / np.maximum((hy_c**2).sum(axis=1, keepdims=True), 1e-3)
-        fz = np.clip(fz, 0.0, 2.0 * c.mass * c.gravity) * stance
-        # The foot pushes the ground down with fz: tau = J^T f with f in the trunk frame.
-        f_body = -fz[..., None] * rot[:, None, 2, :]
+        fz = np.clip(fz, 0.0, 2.0 * c.mass * c.gravity) * loaded
+        # A yaw moment from opposite lateral pushes of front and hind feet drives the yaw rate to the heading
+        # loop's; position sweeps alone turned the robot at about 40 % of the commanded rate.
+        m_yaw = c.yaw_rate_gain * (yaw_rate - omega_world[:, 2])
+        fy = m_yaw[:, None] * hx_c / np.maximum((hx_c**2).sum(axis=1, keepdims=True), 1e-3)
+        fy = np.clip(fy, -c.friction_share * fz, c.friction_share * fz)
+        f_head = np.stack([np.zeros_like(fz), fy, fz], axis=-1)
+        # The foot pushes the ground with -f: tau = J^T (-f) with f rotated into the trunk frame.
+        f_body = -np.einsum("nji,njk,nlk->nli", rot, r_yaw, f_head)
         tau = np.einsum("nlji,nlj->nli", leg_jacobian(q.reshape(n, 4, 3)), f_body)
         return (q_leg + tau / c.kp).reshape(n, 12)

@@ -4,7 +4,9 @@
   joints at (±0.30, ±0.10) m, thigh 0.285 m, shank 0.33 m, foot sphere r 0.03 m, standing height about 0.55 m.
   The hips sit 0.04 m below the trunk centre so that the trunk can reach 0.65 m with bent knees.
   Joint order is LF, RF, LH, RH, each HAA (axis x), HFE (axis y), KFE (axis y); front knees point backward,
-  hind knees forward. Position actuators at Kp 200 with joint damping 4: Kp 80 lets the robot sag.
+  hind knees forward. Position actuators at Kp 200 (Kp 80 lets the robot sag) and joint damping 12: with the
+  damping of 4 that the probe used, the trunk surged and yawed on its compliant legs (speed std 0.24 m/s, heading
+  error 10-28 deg after 2.5 s at zero action); 12 damps both (0.15 m/s, 3 deg) at some cost in speed.
   Only the ground collides with the robot (no self-collisions); the feet are separate bodies so that touch
   sensors tell foot contacts from contacts of the trunk, thighs and shanks.
 -->
@@ -30,7 +32,7 @@
   </asset>
 
   <default>
-    <joint damping="4" armature="0.02" frictionloss="0"/>
+    <joint damping="12" armature="0.02" frictionloss="0"/>
     <position kp="200" forcerange="-80 80" ctrlrange="-6.28 6.28"/>
     <geom contype="0" conaffinity="1" condim="3" friction="0.8 0.02 0.01" solref="0.02 1" solimp="0.9 0.95 0.001"/>
     <site type="sphere" rgba="0 0 0 0" group="5"/>
