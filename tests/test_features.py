@@ -38,10 +38,12 @@ def test_synthetic_trot_gives_50_50_0():
     assert last[5] == pytest.approx(0.0)
 
 
-def test_diagonal_leg_landing_one_step_early_still_reads_synchronous():
-    # RR lands one step *before* FL: circularly that is -4 %, reported as 0 %, not 96 %.
+def test_diagonal_leg_landing_early_reads_as_its_circular_distance():
+    # RR lands one step *before* FL: circularly a 4 % lead, reported as 4 %, not 96 %.
     seq = contacts(25, (1, 13, 13, 0), duty=0.5, n_steps=200)
-    assert run(seq)[-1, 5] == pytest.approx(0.0)
+    assert run(seq)[-1, 5] == pytest.approx(4.0)
+    # FL-FR keeps the plain delay: FR lands 12 steps after FL.
+    assert run(seq)[-1, 3] == pytest.approx(48.0)
 
 
 def test_quarter_offsets_crawl():
@@ -49,7 +51,7 @@ def test_quarter_offsets_crawl():
     seq = contacts(40, (0, 20, 30, 10), duty=0.75, n_steps=400)
     last = run(seq)[-1]
     assert last[2] == pytest.approx(0.8)
-    assert last[3:] == pytest.approx([50.0, 75.0, 25.0])
+    assert last[3:] == pytest.approx([50.0, 75.0, 25.0])  # FL-RR 25 % after FL (or 75 % before): 25 %
 
 
 def test_gait_features_are_nan_until_measured_and_held_between_touchdowns():

@@ -5,10 +5,11 @@ latest value is held in between. Two decisions the table leaves open, made here:
 
 * A touchdown counts only after the foot was off the ground for ``min_air_steps`` policy steps, so a foot that
   chatters on landing does not register a spurious short cycle.
-* Phase is circular, so "0 %" and "100 %" are the same timing. A trot's diagonal legs land together, and
-  measurement noise would make FL-RR flip between 1 % and 99 %. The delay is therefore wrapped into
-  [-wrap_lead, 1 - wrap_lead) of the cycle and a small lead is reported as 0 %: a leg that lands up to 5 % of a
-  cycle *before* FL counts as synchronous with it.
+* Phase is circular, so "0 %" and "100 %" are the same timing, but the table scores it on a line. Each phase
+  difference is therefore reported within half a cycle of its table target, so that |f - f*| is the circular
+  distance to the target: FL-FR and FL-RL (target 50 %) as the delay in [0, 100) %, FL-RR (target 0 %) as the
+  size of the delay or lead, in [0, 50] %. A trot's diagonal pair lands together, and a plain [0, 100) delay
+  made FL-RR flip between 5 % and 95 % with 20 ms of landing jitter.
 
 Before a gait feature has its first measurement in an episode it is NaN; trajectory means skip NaN steps and
 a feature never measured in a whole episode counts as the worst possible error.
@@ -21,16 +22,17 @@ import numpy as np
 from trainer.features.tasks import FEATURE_HIGH, FEATURE_LOW, FEATURES, Task
 
 N_FEATURES = len(FEATURES)
+PHASE_TARGET_IS_ZERO = tuple(f.target == 0.0 for f in FEATURES[3:])
+"""Which of FL-FR, FL-RL, FL-RR the table targets at 0 % (reported as a circular distance to 0)."""
 
 
 class FeatureExtractor:
     """Batched, stateful extractor: one instance follows N environments through their episodes."""
 
-    def __init__(self, num_envs: int, dt: float, min_air_steps: int = 2, wrap_lead: float = 0.05) -> None:
+    def __init__(self, num_envs: int, dt: float, min_air_steps: int = 2) -> None:
         self.num_envs = num_envs
         self.dt = dt
         self.min_air_steps = min_air_steps
-        self.wrap_lead = wrap_lead
         self.prev_contact = np.zeros((num_envs, 4), dtype=bool)
         self.air_steps = np.zeros((num_envs, 4), dtype=np.int64)
         self.last_touchdown = np.full((num_envs, 4), np.nan)
@@ -58,9 +60,10 @@ class FeatureExtractor:
         self.last_touchdown[:, 0] = np.where(fl, time, self.last_touchdown[:, 0])
         for j in range(1, 4):
             td = touchdown[:, j] & ~np.isnan(self.cycle)
-            delay = (time - self.last_touchdown[:, 0]) / np.where(np.isnan(self.cycle), 1.0, self.cycle)
-            wrapped = np.clip((delay + self.wrap_lead) % 1.0 - self.wrap_lead, 0.0, 1.0)
-            self.phase[:, j - 1] = np.where(td, 100.0 * wrapped, self.phase[:, j - 1])
+            delay = (time - self.last_touchdown[:, 0]) / np.where(np.isnan(self.cycle), 1.0, self.cycle) % 1.0
+            if PHASE_TARGET_IS_ZERO[j - 1]:
+                delay = np.minimum(delay, 1.0 - delay)
+            self.phase[:, j - 1] = np.where(td, 100.0 * delay, self.phase[:, j - 1])
             self.last_touchdown[:, j] = np.where(touchdown[:, j], time, self.last_touchdown[:, j])
         return np.column_stack([100.0 * height_m, incline_deg, self.cycle, self.phase])
 

@@ -18,7 +18,7 @@ class LagrangianPPOConfig:
     """T, steps per episode (2.56 s at 50 Hz)."""
     num_steps_per_env: int = 32
     """Rollout length per PPO iteration and environment."""
-    num_iterations: int = 70
+    num_iterations: int = 80
     """J, PPO iterations per policy."""
     hidden_dims: tuple[int, ...] = (128, 64, 32)
     """Actor and critic MLP sizes (legged_gym's flat ANYmal uses [128, 64, 32])."""
@@ -34,14 +34,17 @@ class LagrangianPPOConfig:
     value_loss_coef: float = 1.0
     entropy_coef: float = 0.005
     learning_rate: float = 1e-3
-    desired_kl: float = 0.01
+    desired_kl: float = 0.02
     max_grad_norm: float = 1.0
     cost_limit: float = 10.0
     """d: allowed out-of-margin steps per episode and constraint (Table policy_constraint)."""
     lambda_lr: float = 0.005
     """Dual ascent step of the Lagrange multipliers per unit of episode cost above the limit."""
     lambda_init: float = 0.0
-    lambda_max: float = 10.0
+    lambda_max: float = 1.0
+    """Cap of each multiplier: a violated step then costs at most as much as the task reward can vary in a step
+    (order one). With a cap of 10 the multipliers, driven up by exploration noise early in training, drowned the
+    task reward: the fast preset met the constraints and ignored the features (d_pref 0.15 against 0.06)."""
     cost_hinge: float = 0.0
     """Weight of the distance-beyond-margin term added to the indicator cost in the policy's penalty
     (``trainer.rl.constraints.step_costs``); 0 is the paper's plain indicator."""

@@ -30,6 +30,8 @@ from trainer.sim.kinematics import GEOMETRY, leg_ik, quat_to_mat, rot_z, yaw_pit
 
 MODEL_PATH = Path(__file__).parent / "assets" / "quadruped.xml"
 ACTION_SPACES = ("gait", "joint")
+WARMUP_SPREAD = 0.2
+"""Largest |action| of the random constant height, incline and cycle commands that start states walk with."""
 
 
 @dataclass
@@ -76,7 +78,7 @@ class QuadrupedEnv:
         init_speed: tuple[float, float] = (0.9, 1.1),
         init_height: tuple[float, float] = (0.40, 0.55),
         contact_threshold: float = 5.0,
-        warmup_steps: int = 75,
+        warmup_steps: int = 150,
         model_path: Path | str = MODEL_PATH,
         gait_config: GaitControllerConfig | None = None,
     ) -> None:
@@ -145,7 +147,7 @@ class QuadrupedEnv:
         everyone = np.arange(self.num_envs)
         self._planted_reset(everyone)
         action = np.zeros((self.num_envs, self.num_actions))
-        action[:, :3] = self.rng.uniform(-0.5, 0.5, size=(self.num_envs, 3))
+        action[:, :3] = self.rng.uniform(-WARMUP_SPREAD, WARMUP_SPREAD, size=(self.num_envs, 3))
         up = np.ones(self.num_envs, dtype=bool)
         for _ in range(steps):
             self.physics_step(self._joint_targets(action))

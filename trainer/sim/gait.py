@@ -61,15 +61,17 @@ class GaitControllerConfig:
     """First-order filter gain per step on commanded gait parameters (time constant about 1.5 steps)."""
     phase_coupling: float = 0.3
     """Share of a leg's phase error to its commanded offset removed per step."""
-    heading_gain: float = 1.0
+    heading_gain: float = 2.0
     """Yaw-rate command per radian of heading error."""
 
     yaw_rate_gain: float = 30.0
     """Yaw moment per rad/s of yaw-rate error, from lateral foot forces [N m s/rad]."""
-    speed_integral: float = 1.0
+    speed_integral: float = 3.0
     """Integral gain [1/s] from forward-speed error to the stance sweep speed. Position-controlled legs lag
     their targets, so sweeping at the commanded speed walks slower than commanded; the integrator finds the
     sweep speed that walks at the command, per robot and gait."""
+    speed_proportional: float = 0.5
+    """Proportional gain from forward-speed error to the stance sweep speed."""
     sweep_bias_init: float = 0.4
     """Sweep-speed excess [m/s] each episode starts with: the integrator's typical value at 1 m/s."""
     friction_share: float = 0.5
@@ -77,6 +79,8 @@ class GaitControllerConfig:
     raibert_gain: tuple[float, float] = (0.05, 0.1)
     height_pd: tuple[float, float] = (3000.0, 200.0)
     pitch_pd: tuple[float, float] = (300.0, 30.0)
+    pitch_integral: float = 600.0
+    """Integral gain of the incline loop [N m/(rad s)]: without it the trunk settled 1.5 deg nose-up at 1 m/s."""
     roll_pd: tuple[float, float] = (200.0, 20.0)
     stance_width: float = 0.0
     """Extra lateral foot placement outward of the HFE joint [m]."""
@@ -108,6 +112,7 @@ class GaitController:
         self.cycle = np.zeros(num_envs)
         self.offsets = np.zeros((num_envs, 3))
         self.sweep_bias = np.zeros(num_envs)
+        self.incline_integral = np.zeros(num_envs)
         self.reset(np.arange(num_envs), np.full(num_envs, self.cfg.height_range[1]), np.zeros(num_envs))
 
     def reset(self, idx: np.ndarray, height: np.ndarray, clock: np.ndarray) -> None:
@@ -118,10 +123,11 @@ class GaitController:
         self.cycle[idx] = c.cycle_range[1]
         self.offsets[idx] = c.neutral_offsets
         self.sweep_bias[idx] = c.sweep_bias_init
+        self.incline_integral[idx] = 0.0
         off = np.concatenate([np.zeros((len(idx), 1)), self.offsets[idx]], axis=1)
         self.phase[idx] = (clock[:, None] - off) % 1.0
 
-    _STATE = ("phase", "height", "incline", "cycle", "offsets", "sweep_bias")
+    _STATE = ("phase", "height", "incline", "cycle", "offsets", "sweep_bias", "incline_integral")
 
     def snapshot(self, idx: np.ndarray) -> dict[str, np.ndarray]:
         """Copies of the given environments' controller state (clocks and filtered commands)."""
@@ -188,7 +194,8 @@ class GaitController:
         self.sweep_bias = np.clip(self.sweep_bias + c.speed_integral * c.dt * (cmd["vx"] - v_head[:, 0]), -0.5, 1.0)
         # Hip positions in the levelled frame decide each leg's share of the turning sweep.
         hip_lev = np.einsum("nij,lj->nli", r_pr, geo.haa)
-        v_leg_x = (cmd["vx"] + self.sweep_bias)[:, None] - yaw_rate[:, None] * hip_lev[..., 1]
+        sweep = cmd["vx"] + self.sweep_bias + c.speed_proportional * (cmd["vx"] - v_head[:, 0])
+        v_leg_x = sweep[:, None] - yaw_rate[:, None] * hip_lev[..., 1]
         v_leg_y = cmd["vy"][:, None] + yaw_rate[:, None] * hip_lev[..., 0]
         v_act_x = v_head[:, 0:1] - omega_world[:, 2:3] * hip_lev[..., 1]
         v_act_y = v_head[:, 1:2] + omega_world[:, 2:3] * hip_lev[..., 0]
@@ -229,7 +236,12 @@ class GaitController:
         vz = lin_vel_world[:, 2]
         f_total = c.mass * c.gravity + c.height_pd[0] * (self.height - height) - c.height_pd[1] * vz
         incline = -pitch
-        m_pitch = c.pitch_pd[0] * (self.incline - incline) + c.pitch_pd[1] * ang_vel_body[:, 1]
+        self.incline_integral = np.clip(self.incline_integral + c.dt * (self.incline - incline), -0.2, 0.2)
+        m_pitch = (
+            c.pitch_pd[0] * (self.incline - incline)
+            + c.pitch_integral * self.incline_integral
+            + c.pitch_pd[1] * ang_vel_body[:, 1]
+        )
         m_roll = c.roll_pd[0] * (0.0 - roll) - c.roll_pd[1] * ang_vel_body[:, 0]
         hx = np.where(loaded, hip_lev[..., 0], 0.0)
         hy = np.where(loaded, hip_lev[..., 1], 0.0)
