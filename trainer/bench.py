@@ -17,7 +17,7 @@ from trainer.rl.runner import train_policy
 from trainer.sim.env import QuadrupedEnv
 
 
-def raw_rollout_rate(cfg: LagrangianPPOConfig, seconds: float = 3.0) -> tuple[float, float]:
+def raw_rollout_rate(cfg: LagrangianPPOConfig, seconds: float = 6.0) -> tuple[float, float]:
     """Policy steps per second of the same environment batch with zero actions and no learning.
 
     Returns (env rate, physics-only rate): the first includes the gait controller, observations and features,

@@ -49,7 +49,7 @@ def render_clip(
     n_frames = max(1, round(duration * fps))
     camera = mujoco.MjvCamera()
     camera.type = mujoco.mjtCamera.mjCAMERA_FREE
-    camera.distance, camera.azimuth, camera.elevation = 2.4, 115.0, -12.0
+    camera.distance, camera.azimuth, camera.elevation = 2.0, 120.0, -14.0
     option = mujoco.MjvOption()
     lookat = np.array(qpos[0, :3], dtype=float)
     writer = _writer(path, fps, (width, height))

@@ -26,7 +26,7 @@ from mujoco import rollout
 
 from trainer.features.extractor import FeatureExtractor, normalise
 from trainer.sim.gait import GAIT_EXPLORATION, N_GAIT_ACTIONS, GaitController, GaitControllerConfig
-from trainer.sim.kinematics import GEOMETRY, leg_ik, quat_to_mat, rot_z, yaw_pitch_roll
+from trainer.sim.kinematics import GEOMETRY, leg_ik, quat_to_mat, rot_z, rotate, rotate_back, yaw_pitch_roll
 
 MODEL_PATH = Path(__file__).parent / "assets" / "quadruped.xml"
 ACTION_SPACES = ("gait", "joint")
@@ -173,7 +173,7 @@ class QuadrupedEnv:
             w, x, y, z = qpos[:, 3], qpos[:, 4], qpos[:, 5], qpos[:, 6]
             c, sn = np.cos(half), np.sin(half)
             qpos[:, 3:7] = np.column_stack([c * w - sn * z, c * x - sn * y, c * y + sn * x, c * z + sn * w])
-            qvel[:, 0:3] = np.einsum("nij,nj->ni", rot_z(-yaw), qvel[:, 0:3])
+            qvel[:, 0:3] = rotate(rot_z(-yaw), qvel[:, 0:3])
             qpos[:, 0:2] = 0.0
             s[:, self._qpos], s[:, self._qvel] = qpos, qvel
             self.state[idx] = s
@@ -232,7 +232,7 @@ class QuadrupedEnv:
         rot = quat_to_mat(np.where(finite[:, None], qpos[:, 3:7], np.array([1.0, 0, 0, 0])))
         yaw, pitch, _ = yaw_pitch_roll(rot)
         height = np.where(finite, qpos[:, 2], 0.0)
-        v_head = np.einsum("nji,nj->ni", rot_z(yaw), np.where(finite[:, None], qvel[:, 0:3], 0.0))
+        v_head = rotate_back(rot_z(yaw), np.where(finite[:, None], qvel[:, 0:3], 0.0))
 
         touch = self._out_sensor.max(axis=1)
         foot_contact = touch[:, 0:4] > self.contact_threshold
@@ -265,7 +265,7 @@ class QuadrupedEnv:
         qpos, qvel = self.state[:, self._qpos], self.state[:, self._qvel]
         rot = quat_to_mat(qpos[:, 3:7])
         yaw, _, _ = yaw_pitch_roll(rot)
-        lin_vel_body = np.einsum("nji,nj->ni", rot, qvel[:, 0:3])
+        lin_vel_body = rotate_back(rot, qvel[:, 0:3])
         command = np.column_stack([np.full(self.num_envs, 1.0), np.zeros(self.num_envs), -yaw])
         parts = [
             2.0 * lin_vel_body,

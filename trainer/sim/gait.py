@@ -25,7 +25,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from trainer.sim.kinematics import GEOMETRY, leg_ik, leg_jacobian, quat_to_mat, rot_z, yaw_pitch_roll
+from trainer.sim.kinematics import (
+    GEOMETRY,
+    leg_ik,
+    leg_jacobian,
+    quat_to_mat,
+    rot_z,
+    rotate,
+    rotate_back,
+    yaw_pitch_roll,
+)
 
 
 @dataclass(frozen=True)
@@ -58,7 +67,7 @@ class GaitControllerConfig:
     residual_range: float = 0.04
     """Per-foot position residual [m] at action +-1."""
     smoothing: float = 0.5
-    """First-order filter gain per step on commanded gait parameters (time constant about 1.5 steps)."""
+    """First-order filter gain per step on the height, incline and cycle commands (time constant ~1.5 steps)."""
     phase_coupling: float = 0.3
     """Share of a leg's phase error to its commanded offset removed per step."""
     heading_gain: float = 2.0
@@ -186,14 +195,14 @@ class GaitController:
         rot = quat_to_mat(quat)
         yaw, pitch, roll = yaw_pitch_roll(rot)
         r_yaw = rot_z(yaw)
-        r_pr = np.einsum("nji,njk->nik", r_yaw, rot)
-        v_head = np.einsum("nji,nj->ni", r_yaw, lin_vel_world)
-        omega_world = np.einsum("nij,nj->ni", rot, ang_vel_body)
+        r_pr = np.matmul(r_yaw.transpose(0, 2, 1), rot)
+        v_head = rotate_back(r_yaw, lin_vel_world)
+        omega_world = rotate(rot, ang_vel_body)
 
         yaw_rate = -c.heading_gain * yaw + cmd["yaw_rate"]
         self.sweep_bias = np.clip(self.sweep_bias + c.speed_integral * c.dt * (cmd["vx"] - v_head[:, 0]), -0.5, 1.0)
         # Hip positions in the levelled frame decide each leg's share of the turning sweep.
-        hip_lev = np.einsum("nij,lj->nli", r_pr, geo.haa)
+        hip_lev = rotate(r_pr, np.broadcast_to(geo.haa, (n, 4, 3)))
         sweep = cmd["vx"] + self.sweep_bias + c.speed_proportional * (cmd["vx"] - v_head[:, 0])
         v_leg_x = sweep[:, None] - yaw_rate[:, None] * hip_lev[..., 1]
         v_leg_y = cmd["vy"][:, None] + yaw_rate[:, None] * hip_lev[..., 0]
@@ -224,7 +233,7 @@ class GaitController:
         )
         foot_z = -(hip_height - geo.foot_radius) + lift
         foot_lev = np.stack([foot_x, foot_y, foot_z], axis=-1) + cmd["residual"]
-        foot_body = np.einsum("nji,nlj->nli", r_pr, foot_lev)
+        foot_body = rotate_back(r_pr, foot_lev)
         q_leg = leg_ik(foot_body)
 
         # Stance-force feed-forward: weight share plus height, pitch and roll PD, as ground reaction forces.
@@ -258,6 +267,6 @@ class GaitController:
         fy = np.clip(fy, -c.friction_share * fz, c.friction_share * fz)
         f_head = np.stack([np.zeros_like(fz), fy, fz], axis=-1)
         # The foot pushes the ground with -f: tau = J^T (-f) with f rotated into the trunk frame.
-        f_body = -np.einsum("nji,njk,nlk->nli", rot, r_yaw, f_head)
-        tau = np.einsum("nlji,nlj->nli", leg_jacobian(q.reshape(n, 4, 3)), f_body)
+        f_body = -rotate_back(rot, rotate(r_yaw, f_head))
+        tau = np.matmul(f_body[..., None, :], leg_jacobian(q.reshape(n, 4, 3)))[..., 0, :]
         return (q_leg + tau / c.kp).reshape(n, 12)

@@ -118,3 +118,17 @@ def rot_z(angle: np.ndarray) -> np.ndarray:
     c, s = np.cos(angle), np.sin(angle)
     zero, one = np.zeros_like(angle), np.ones_like(angle)
     return np.stack([np.stack([c, -s, zero], -1), np.stack([s, c, zero], -1), np.stack([zero, zero, one], -1)], axis=-2)
+
+
+def rotate(rot: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """R v for batches of rotations (N, 3, 3) and vectors (N, 3) or (N, L, 3) (matmul, not einsum: 5x faster)."""
+    if v.ndim == 2:
+        return np.matmul(rot, v[:, :, None])[:, :, 0]
+    return np.matmul(v, rot.transpose(0, 2, 1))
+
+
+def rotate_back(rot: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """R^T v for batches of rotations (N, 3, 3) and vectors (N, 3) or (N, L, 3)."""
+    if v.ndim == 2:
+        return np.matmul(v[:, None, :], rot)[:, 0, :]
+    return np.matmul(v, rot)

@@ -23,6 +23,8 @@
   </visual>
 
   <asset>
+    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.55 0.7 0.88" rgb2="0.93 0.95 0.98" width="256"
+             height="256"/>
     <texture name="grid" type="2d" builtin="checker" rgb1="0.82 0.84 0.86" rgb2="0.68 0.71 0.74" width="512"
              height="512"/>
     <material name="grid" texture="grid" texrepeat="1 1" texuniform="true"/>
