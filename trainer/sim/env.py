@@ -153,6 +153,12 @@ class QuadrupedEnv:
             self.physics_step(self._joint_targets(action))
             qpos = self.state[:, self._qpos]
             up &= np.isfinite(self.state).all(axis=1) & (qpos[:, 2] > 0.2) & (quat_to_mat(qpos[:, 3:7])[:, 2, 2] > 0.7)
+        # Keep only robots that are walking well at the end, not ones about to fall: level within 15 deg, at
+        # 0.6-1.4 m/s and turning slower than 30 deg/s.
+        qpos, qvel = self.state[:, self._qpos], self.state[:, self._qvel]
+        rot = quat_to_mat(qpos[:, 3:7])
+        v_forward = rotate_back(rot, qvel[:, 0:3])[:, 0]
+        up &= (rot[:, 2, 2] > np.cos(np.deg2rad(15.0))) & (np.abs(v_forward - 1.0) < 0.4) & (np.abs(qvel[:, 5]) < 0.5)
         keep = np.flatnonzero(up)
         if len(keep) == 0:
             return None

@@ -46,7 +46,7 @@
       <geom type="capsule" fromto="0 0 0 0 0 -0.285" size="0.04" material="leg" mass="3.1"/>
     </default>
     <default class="shank">
-      <geom type="capsule" fromto="0 0 0 0 0 -0.3" size="0.025" material="leg" mass="0.45"/>
+      <geom type="capsule" fromto="0 0 0 0 0 -0.26" size="0.025" material="leg" mass="0.45"/>
     </default>
     <default class="foot">
       <geom type="sphere" size="0.03" material="foot" mass="0.15" friction="1.0 0.02 0.01" priority="1"/>
@@ -74,7 +74,7 @@
           <body name="LF_shank" pos="0 0 -0.285">
             <joint name="LF_KFE" axis="0 1 0"/>
             <geom name="LF_shank" class="shank"/>
-            <site name="LF_shank_touch" type="capsule" fromto="0 0 0 0 0 -0.3" size="0.035"/>
+            <site name="LF_shank_touch" type="capsule" fromto="0 0 0 0 0 -0.26" size="0.035"/>
             <body name="LF_foot" pos="0 0 -0.33">
               <geom name="LF_foot" class="foot"/>
               <site name="LF_foot" size="0.04"/>
@@ -93,7 +93,7 @@
           <body name="RF_shank" pos="0 0 -0.285">
             <joint name="RF_KFE" axis="0 1 0"/>
             <geom name="RF_shank" class="shank"/>
-            <site name="RF_shank_touch" type="capsule" fromto="0 0 0 0 0 -0.3" size="0.035"/>
+            <site name="RF_shank_touch" type="capsule" fromto="0 0 0 0 0 -0.26" size="0.035"/>
             <body name="RF_foot" pos="0 0 -0.33">
               <geom name="RF_foot" class="foot"/>
               <site name="RF_foot" size="0.04"/>
@@ -112,7 +112,7 @@
           <body name="LH_shank" pos="0 0 -0.285">
             <joint name="LH_KFE" axis="0 1 0"/>
             <geom name="LH_shank" class="shank"/>
-            <site name="LH_shank_touch" type="capsule" fromto="0 0 0 0 0 -0.3" size="0.035"/>
+            <site name="LH_shank_touch" type="capsule" fromto="0 0 0 0 0 -0.26" size="0.035"/>
             <body name="LH_foot" pos="0 0 -0.33">
               <geom name="LH_foot" class="foot"/>
               <site name="LH_foot" size="0.04"/>
@@ -131,7 +131,7 @@
           <body name="RH_shank" pos="0 0 -0.285">
             <joint name="RH_KFE" axis="0 1 0"/>
             <geom name="RH_shank" class="shank"/>
-            <site name="RH_shank_touch" type="capsule" fromto="0 0 0 0 0 -0.3" size="0.035"/>
+            <site name="RH_shank_touch" type="capsule" fromto="0 0 0 0 0 -0.26" size="0.035"/>
             <body name="RH_foot" pos="0 0 -0.33">
               <geom name="RH_foot" class="foot"/>
               <site name="RH_foot" size="0.04"/>

@@ -1,0 +1,58 @@
+"""The gait controller under real physics: it walks at action 0, starts episodes walking, and follows commands."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from trainer.features import policy_features
+from trainer.sim.env import QuadrupedEnv
+from trainer.sim.gait import N_GAIT_ACTIONS
+
+
+def _walk(action: dict[int, float], steps: int = 128, n: int = 32) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-episode features, mean forward speed and falls of n robots holding a constant action."""
+    with QuadrupedEnv(n, episode_length=steps, seed=1) as env:
+        a = np.zeros((n, N_GAIT_ACTIONS))
+        for i, v in action.items():
+            a[:, i] = v
+        feats, vx = [], []
+        alive = np.ones(n, dtype=bool)
+        fell = np.zeros(n, dtype=bool)
+        for _ in range(steps):
+            batch = env.step(a)
+            feats.append(np.where(alive[:, None], batch.features, np.nan))
+            vx.append(np.where(alive, batch.velocity[:, 0], np.nan))
+            fell |= batch.fell & alive
+            alive &= ~batch.done
+    return policy_features(np.stack(feats, axis=1)), np.nanmean(np.array(vx), axis=0), fell
+
+
+def test_nominal_gait_walks_forward_at_about_one_meter_per_second():
+    features, vx, fell = _walk({})
+    assert fell.mean() <= 0.1
+    assert 0.85 < np.mean(vx) < 1.15
+    f = np.nanmean(features, axis=0)
+    assert f[2] == pytest.approx(0.4, abs=0.05)  # the clock's 0.4 s trot, measured from contacts
+    assert f[3] == pytest.approx(50.0, abs=10.0) and f[5] < 15.0  # FR half a cycle after FL, RR with FL
+
+
+def test_height_and_incline_commands_move_the_measured_features():
+    low, _, _ = _walk({0: -0.6}, steps=100, n=16)
+    high, _, _ = _walk({0: 0.8}, steps=100, n=16)
+    up, _, _ = _walk({1: 0.8}, steps=100, n=16)
+    assert np.nanmean(low[:, 0]) < 40.0 < 56.0 < np.nanmean(high[:, 0])
+    assert np.nanmean(up[:, 1]) > 5.0
+
+
+def test_episodes_start_walking_at_the_origin_facing_forward():
+    with QuadrupedEnv(16, episode_length=50, seed=3) as env:
+        qpos, qvel = env.state[:, 1:20], env.state[:, 20:38]
+        assert np.abs(qpos[:, :2]).max() == 0.0
+        assert np.abs(qpos[:, 4:6]).max() < 0.1  # trunk roughly level, and yaw turned to 0 below
+        yaw = np.arctan2(
+            2 * (qpos[:, 3] * qpos[:, 6] + qpos[:, 4] * qpos[:, 5]), 1 - 2 * (qpos[:, 5] ** 2 + qpos[:, 6] ** 2)
+        )
+        assert np.abs(yaw).max() < 1e-9
+        assert (qvel[:, 0] > 0.5).all()
+        assert len({tuple(np.round(p, 3)) for p in env.controller.phase}) > 1  # clocks differ between robots
