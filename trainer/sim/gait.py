@@ -94,8 +94,6 @@ class GaitControllerConfig:
     pitch_integral: float = 600.0
     """Integral gain of the incline loop [N m/(rad s)]: without it the trunk settled 1.5 deg nose-up at 1 m/s."""
     roll_pd: tuple[float, float] = (200.0, 20.0)
-    crouch_spread: float = 0.0
-    """Fore-aft foot offset per metre of body height below the neutral height (front feet forward)."""
     stance_width: float = 0.0
     """Extra lateral foot placement outward of the HFE joint [m]."""
 
@@ -157,8 +155,8 @@ class GaitController:
         c = self.cfg
         a = np.clip(action, -1.0, 1.0)
         s = c.smoothing
-        step = np.clip(s * (_piecewise(a[:, 0], c.height_range) - self.height), -c.height_rate * c.dt, c.height_rate * c.dt)
-        self.height += step
+        max_step = c.height_rate * c.dt
+        self.height += np.clip(s * (_piecewise(a[:, 0], c.height_range) - self.height), -max_step, max_step)
         self.incline += s * (np.deg2rad(c.incline_range_deg) * a[:, 1] - self.incline)
         self.cycle += s * (_piecewise(a[:, 2], c.cycle_range) - self.cycle)
         self.offsets = (np.asarray(c.neutral_offsets) + 0.5 * a[:, 3:6]) % 1.0
@@ -229,9 +227,6 @@ class GaitController:
         foot_x = np.where(stance, v_leg_x * t_stance * (0.5 - s), x_lift + (x_land - x_lift) * smooth)
         foot_y = np.where(stance, v_leg_y * t_stance * (0.5 - s), y_lift + (y_land - y_lift) * smooth)
         foot_y = foot_y + geo.side * (geo.hfe_lateral + c.stance_width)
-        # Crouching folds the knees under the trunk; spreading the feet fore and aft keeps the legs open.
-        crouch = np.maximum(c.height_range[1] - self.height, 0.0)[:, None]
-        foot_x = foot_x + c.crouch_spread * crouch * np.sign(geo.haa[None, :, 0])
         lift = np.where(stance, 0.0, cmd["swing_height"][:, None] * np.sin(np.pi * u))
 
         # Desired height of each HAA joint above the ground from the commanded body height and incline.
