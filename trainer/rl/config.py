@@ -45,9 +45,6 @@ class LagrangianPPOConfig:
     """Cap of each multiplier: a violated step then costs at most as much as the task reward can vary in a step
     (order one). With a cap of 10 the multipliers, driven up by exploration noise early in training, drowned the
     task reward: the fast preset met the constraints and ignored the features (d_pref 0.15 against 0.06)."""
-    cost_hinge: float = 0.0
-    """Weight of the distance-beyond-margin term added to the indicator cost in the policy's penalty
-    (``trainer.rl.constraints.step_costs``); 0 is the paper's plain indicator."""
     alive_bonus: float = 1.0
     """Added to every step's reward so that a reward of the form -distance never makes falling attractive."""
     fall_penalty: float = 10.0

@@ -40,19 +40,11 @@ def constraint_values(batch: StepBatch) -> np.ndarray:
     return np.column_stack([batch.velocity[:, 0], batch.velocity[:, 1], batch.yaw_deg, batch.collisions])
 
 
-def step_costs(batch: StepBatch, episode_length: int, hinge: float = 0.0) -> np.ndarray:
-    """Indicator costs (N, 4) of one step; a fall adds the rest of the episode to every constraint.
-
-    With ``hinge`` > 0 each violated step also costs ``hinge * (|x - x*| - g) / g``: an upper bound of the
-    indicator that tells the policy *how far* outside the margin it is (an indicator is flat there, so a policy
-    far off target gets no gradient toward it). Budgets and multipliers always use the plain indicator.
-    """
+def step_costs(batch: StepBatch, episode_length: int) -> np.ndarray:
+    """Indicator costs (N, 4) of one step; a fall adds the rest of the episode to every constraint."""
     targets = np.array([c.target for c in CONSTRAINTS])
     margins = np.array([c.margin for c in CONSTRAINTS])
-    excess = np.abs(constraint_values(batch) - targets) - margins
-    costs = (excess > 0).astype(np.float64)
-    if hinge > 0:
-        costs += hinge * np.maximum(excess, 0.0) / np.maximum(margins, 1.0 * (margins == 0))
+    costs = (np.abs(constraint_values(batch) - targets) > margins).astype(np.float64)
     remaining = np.maximum(episode_length - 1 - batch.episode_step, 0)
     costs += np.where(batch.fell, remaining, 0.0)[:, None]
     return costs

@@ -65,8 +65,6 @@ class ConstrainedVecEnv(VecEnv):
         costs = step_costs(batch, self.env.episode_length)
         self._cost_sum += costs.sum(axis=0)
         self._steps += self.num_envs
-        if cfg.cost_hinge > 0:
-            costs = step_costs(batch, self.env.episode_length, hinge=cfg.cost_hinge)
         shaped = self.multipliers.penalise(reward, costs)
         self._obs = self._pack(batch.obs, batch.privileged)
         extras = {"time_outs": torch.as_tensor(batch.time_out, dtype=torch.float32)}
