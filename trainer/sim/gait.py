@@ -75,6 +75,10 @@ class GaitControllerConfig:
     """Share of a leg's phase error to its commanded offset removed per step."""
     heading_gain: float = 2.0
     """Yaw-rate command per radian of heading error."""
+    heading_integral_gain: float = 4.0
+    """Yaw-rate command per radian-second of accumulated heading error: a deterministic policy's commands can
+    turn the robot steadily (12 deg in 2.5 s with the proportional loop alone), which only integral action
+    removes."""
 
     yaw_rate_gain: float = 30.0
     """Yaw moment per rad/s of yaw-rate error, from lateral foot forces [N m s/rad]."""
@@ -125,6 +129,7 @@ class GaitController:
         self.offsets = np.zeros((num_envs, 3))
         self.sweep_bias = np.zeros(num_envs)
         self.incline_integral = np.zeros(num_envs)
+        self.heading_integral = np.zeros(num_envs)
         self.reset(np.arange(num_envs), np.full(num_envs, self.cfg.height_range[1]), np.zeros(num_envs))
 
     def reset(self, idx: np.ndarray, height: np.ndarray, clock: np.ndarray) -> None:
@@ -136,10 +141,11 @@ class GaitController:
         self.offsets[idx] = c.neutral_offsets
         self.sweep_bias[idx] = c.sweep_bias_init
         self.incline_integral[idx] = 0.0
+        self.heading_integral[idx] = 0.0
         off = np.concatenate([np.zeros((len(idx), 1)), self.offsets[idx]], axis=1)
         self.phase[idx] = (clock[:, None] - off) % 1.0
 
-    _STATE = ("phase", "height", "incline", "cycle", "offsets", "sweep_bias", "incline_integral")
+    _STATE = ("phase", "height", "incline", "cycle", "offsets", "sweep_bias", "incline_integral", "heading_integral")
 
     def snapshot(self, idx: np.ndarray) -> dict[str, np.ndarray]:
         """Copies of the given environments' controller state (clocks and filtered commands)."""
@@ -203,7 +209,8 @@ class GaitController:
         v_head = rotate_back(r_yaw, lin_vel_world)
         omega_world = rotate(rot, ang_vel_body)
 
-        yaw_rate = -c.heading_gain * yaw + cmd["yaw_rate"]
+        self.heading_integral = np.clip(self.heading_integral + c.dt * yaw, -0.3, 0.3)
+        yaw_rate = -c.heading_gain * yaw - c.heading_integral_gain * self.heading_integral + cmd["yaw_rate"]
         self.sweep_bias = np.clip(self.sweep_bias + c.speed_integral * c.dt * (cmd["vx"] - v_head[:, 0]), -0.5, 1.0)
         # Hip positions in the levelled frame decide each leg's share of the turning sweep.
         hip_lev = rotate(r_pr, np.broadcast_to(geo.haa, (n, 4, 3)))
