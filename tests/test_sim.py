@@ -72,7 +72,7 @@ def test_episodes_time_out_and_restart_in_motion():
             batch = env.step(np.zeros((4, env.num_actions)))
         assert batch.time_out.all() and (batch.episode_step == 9).all()
         assert (env.episode_step == 0).all()
-        assert (env.state[:, 20] > 0.8).all()  # forward velocity of the new episode
+        assert (env.state[:, 20] > 0.6).all()  # the new episodes start walking (pool states: 0.6-1.4 m/s)
 
 
 def test_a_trunk_on_the_ground_is_a_fall_with_body_collision():
