@@ -123,7 +123,6 @@ class QuadrupedEnv:
             self._starts = self._walking_starts(warmup_steps)
         self.reset()
         self.num_obs = self._observe().shape[1]
-        self.num_privileged = self.privileged(np.full((num_envs, 6), np.nan)).shape[1]
 
     # ------------------------------------------------------------------ resets
     @staticmethod
@@ -252,9 +251,11 @@ class QuadrupedEnv:
         self.last_qpos = qpos.copy()
         done_idx = np.flatnonzero(fell | time_out)
         self._reset_idx(done_idx)
+        next_features = features.copy()
+        next_features[done_idx] = np.nan  # a new episode has measured nothing yet
         return StepBatch(
             obs=self._observe(),
-            privileged=self.privileged(features),
+            privileged=self.privileged(next_features),
             features=features,
             velocity=v_head[:, :2],
             yaw_deg=np.degrees(yaw),

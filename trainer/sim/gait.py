@@ -10,10 +10,10 @@ per-foot residuals; this controller turns those into joint position targets ever
   the commanded phase offsets, so offsets can change without phase jumps;
 * foot targets expressed from each hip in a yaw-aligned, gravity-levelled frame, so each stance leg holds its
   own hip at the height that the commanded body height and incline ask for (attitude feedback);
-* stance feet sweep back at the commanded velocity (plus the turning term of a heading loop), swing feet land
-  at a Raibert point with a low 6 cm lift;
-* stance-force feed-forward (weight share plus height, pitch and roll PD) mapped through each leg's Jacobian to
-  joint torques and added to the position target as tau / Kp.
+* stance feet sweep back at a speed that a PI loop on the measured forward speed sets (plus the turning term of
+  a heading loop with integral action), swing feet land at a Raibert point with a low 8 cm lift;
+* stance-force feed-forward (weight share, height PD, pitch PID, roll PD, and lateral foot forces for a yaw
+  moment) mapped through each leg's Jacobian to joint torques and added to the position target as tau / Kp.
 
 Whether the policy's commands become the measured features is decided by the physics: the features are computed
 from contacts and trunk pose (``trainer.features``), never from this controller's clock.
