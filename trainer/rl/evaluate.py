@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
@@ -78,14 +78,7 @@ class Evaluation:
     episode_costs: dict[str, float]
 
     def to_dict(self) -> dict:
-        return {
-            "features": self.features,
-            "d_pref": self.d_pref,
-            "mean_vx": self.mean_vx,
-            "constraint_satisfaction": self.constraint_satisfaction,
-            "fall_rate": self.fall_rate,
-            "episode_costs": self.episode_costs,
-        }
+        return asdict(self)
 
 
 def evaluate_policy(policy: Policy, cfg: LagrangianPPOConfig, task: Task, seed: int) -> Evaluation:
