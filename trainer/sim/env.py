@@ -80,7 +80,6 @@ class QuadrupedEnv:
         contact_threshold: float = 5.0,
         warmup_steps: int = 150,
         model_path: Path | str = MODEL_PATH,
-        gait_config: GaitControllerConfig | None = None,
     ) -> None:
         if action_space not in ACTION_SPACES:
             raise ValueError(f"unknown action space {action_space!r}; choose one of: {', '.join(ACTION_SPACES)}")
@@ -107,7 +106,13 @@ class QuadrupedEnv:
         self._out_sensor = np.zeros((num_envs, decimation, self.model.nsensordata))
         self._ctrl = np.zeros((num_envs, decimation, self.model.nu))
 
-        self.controller = GaitController(num_envs, gait_config or GaitControllerConfig(dt=self.dt))
+        gait_config = GaitControllerConfig(
+            dt=self.dt,
+            mass=float(self.model.body_subtreemass[self.model.body("trunk").id]),
+            gravity=float(-self.model.opt.gravity[2]),
+            kp=float(self.model.actuator_gainprm[0, 0]),
+        )
+        self.controller = GaitController(num_envs, gait_config)
         self.extractor = FeatureExtractor(num_envs, self.dt)
         self.num_actions = N_GAIT_ACTIONS if action_space == "gait" else self.model.nu
         self.exploration = GAIT_EXPLORATION if action_space == "gait" else np.ones(self.num_actions)

@@ -39,14 +39,16 @@ from trainer.sim.kinematics import (
 
 @dataclass(frozen=True)
 class GaitControllerConfig:
-    """Gains and ranges of the gait controller. Gains are the probe's measured working set."""
+    """Gains and ranges of the gait controller. Gains started from the probe's working set; where they differ,
+    the field says why. The first four fields are facts of the model: ``QuadrupedEnv`` reads them from the MJCF."""
 
-    dt: float = 0.02
+    dt: float
     """Policy/controller period [s] (50 Hz)."""
-    mass: float = 45.21
-    gravity: float = 9.81
-    kp: float = 200.0
-    """Actuator stiffness [N m/rad]; must match the MJCF so that tau/Kp is the right offset."""
+    mass: float
+    """Total robot mass [kg], carried by the stance legs' force feed-forward."""
+    gravity: float
+    kp: float
+    """Actuator stiffness [N m/rad], so that tau / Kp is the position offset that produces tau."""
     duty: float = 0.5
     swing_height: float = 0.08
     """Swing apex [m]. The probe fell at 0.10 m; here 0.06 m scuffed and capped the speed near 0.75 m/s, while
@@ -98,8 +100,6 @@ class GaitControllerConfig:
     pitch_integral: float = 600.0
     """Integral gain of the incline loop [N m/(rad s)]: without it the trunk settled 1.5 deg nose-up at 1 m/s."""
     roll_pd: tuple[float, float] = (200.0, 20.0)
-    stance_width: float = 0.0
-    """Extra lateral foot placement outward of the HFE joint [m]."""
 
 
 N_GAIT_ACTIONS = 10 + 12
@@ -118,8 +118,8 @@ def _piecewise(a: np.ndarray, lo_mid_hi: tuple[float, float, float]) -> np.ndarr
 class GaitController:
     """Per-environment controller state (clocks, filtered commands) and the 50 Hz control law."""
 
-    def __init__(self, num_envs: int, cfg: GaitControllerConfig | None = None) -> None:
-        self.cfg = cfg or GaitControllerConfig()
+    def __init__(self, num_envs: int, cfg: GaitControllerConfig) -> None:
+        self.cfg = cfg
         self.num_envs = num_envs
         self.phase = np.zeros((num_envs, 4))
         """Leg clock phases in [0, 1): stance while below the duty factor."""
@@ -233,7 +233,7 @@ class GaitController:
         y_land = v_leg_y * t_stance / 2 + c.raibert_gain[1] * (v_act_y - v_leg_y)
         foot_x = np.where(stance, v_leg_x * t_stance * (0.5 - s), x_lift + (x_land - x_lift) * smooth)
         foot_y = np.where(stance, v_leg_y * t_stance * (0.5 - s), y_lift + (y_land - y_lift) * smooth)
-        foot_y = foot_y + geo.side * (geo.hfe_lateral + c.stance_width)
+        foot_y = foot_y + geo.side * geo.hfe_lateral
         lift = np.where(stance, 0.0, cmd["swing_height"][:, None] * np.sin(np.pi * u))
 
         # Desired height of each HAA joint above the ground from the commanded body height and incline.
