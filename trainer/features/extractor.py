@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from trainer.features.tasks import FEATURE_HIGH, FEATURE_LOW, FEATURES, Task
+from trainer.features.tasks import FEATURES, Task, normalise
 
 N_FEATURES = len(FEATURES)
 PHASE_TARGET_IS_ZERO = tuple(f.target == 0.0 for f in FEATURES[3:])
@@ -58,23 +58,13 @@ class FeatureExtractor:
         fl = touchdown[:, 0]
         self.cycle = np.where(fl & ~np.isnan(self.last_touchdown[:, 0]), time - self.last_touchdown[:, 0], self.cycle)
         self.last_touchdown[:, 0] = np.where(fl, time, self.last_touchdown[:, 0])
+        measured = ~np.isnan(self.cycle)
+        delay = (time - self.last_touchdown[:, 0]) / np.where(measured, self.cycle, 1.0) % 1.0
         for j in range(1, 4):
-            td = touchdown[:, j] & ~np.isnan(self.cycle)
-            delay = (time - self.last_touchdown[:, 0]) / np.where(np.isnan(self.cycle), 1.0, self.cycle) % 1.0
-            if PHASE_TARGET_IS_ZERO[j - 1]:
-                delay = np.minimum(delay, 1.0 - delay)
-            self.phase[:, j - 1] = np.where(td, 100.0 * delay, self.phase[:, j - 1])
+            d = np.minimum(delay, 1.0 - delay) if PHASE_TARGET_IS_ZERO[j - 1] else delay
+            self.phase[:, j - 1] = np.where(touchdown[:, j] & measured, 100.0 * d, self.phase[:, j - 1])
             self.last_touchdown[:, j] = np.where(touchdown[:, j], time, self.last_touchdown[:, j])
         return np.column_stack([100.0 * height_m, incline_deg, self.cycle, self.phase])
-
-
-def normalise(features: np.ndarray, columns: np.ndarray | None = None) -> np.ndarray:
-    """Table units to [0, 1] by the table's min/max (clipped); NaN stays NaN.
-
-    ``features`` holds all six columns, or only ``columns`` (indices into the table) when those are given.
-    """
-    low, high = (FEATURE_LOW, FEATURE_HIGH) if columns is None else (FEATURE_LOW[columns], FEATURE_HIGH[columns])
-    return np.clip((features - low) / (high - low), 0.0, 1.0)
 
 
 def policy_features(step_features: np.ndarray) -> np.ndarray:

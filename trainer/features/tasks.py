@@ -24,9 +24,6 @@ class FeatureSpec:
     target: float
     """The table's f* for this feature (tasks may override it)."""
 
-    def normalise(self, value: np.ndarray) -> np.ndarray:
-        return np.clip((value - self.low) / (self.high - self.low), 0.0, 1.0)
-
 
 FEATURES: tuple[FeatureSpec, ...] = (
     FeatureSpec("body_height", "cm", 25.0, 65.0, 45.0),
@@ -40,6 +37,15 @@ FEATURE_NAMES = tuple(f.name for f in FEATURES)
 FEATURE_INDEX = {f.name: i for i, f in enumerate(FEATURES)}
 FEATURE_LOW = np.array([f.low for f in FEATURES])
 FEATURE_HIGH = np.array([f.high for f in FEATURES])
+
+
+def normalise(features: np.ndarray, columns: np.ndarray | None = None) -> np.ndarray:
+    """Table units to [0, 1] by the table's min/max (clipped); NaN stays NaN.
+
+    ``features`` holds all six columns, or only ``columns`` (indices into the table) when those are given.
+    """
+    low, high = (FEATURE_LOW, FEATURE_HIGH) if columns is None else (FEATURE_LOW[columns], FEATURE_HIGH[columns])
+    return np.clip((features - low) / (high - low), 0.0, 1.0)
 
 
 @dataclass(frozen=True)
@@ -61,7 +67,7 @@ class Task:
     @property
     def target_normalised(self) -> np.ndarray:
         """f* of the task's features, normalised like the features."""
-        return np.array([FEATURES[FEATURE_INDEX[n]].normalise(self.targets[n]) for n in self.feature_names])
+        return normalise(np.array([self.targets[n] for n in self.feature_names]), self.indices)
 
 
 def _targets(*names: str, body_height: float | None = None) -> dict[str, float]:

@@ -24,7 +24,8 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
-from trainer.features.extractor import FeatureExtractor, normalise
+from trainer.features.extractor import FeatureExtractor
+from trainer.features.tasks import normalise
 from trainer.sim.gait import GAIT_EXPLORATION, N_GAIT_ACTIONS, GaitController, GaitControllerConfig
 from trainer.sim.kinematics import GEOMETRY, leg_ik, quat_to_mat, rot_z, rotate, rotate_back, yaw_pitch_roll
 

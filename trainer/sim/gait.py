@@ -221,10 +221,9 @@ class GaitController:
         v_act_y = v_head[:, 1:2] + omega_world[:, 2:3] * hip_lev[..., 0]
 
         t_stance = c.duty * self.cycle[:, None]
-        phase = self.phase
-        stance = phase < c.duty
-        s = np.where(stance, phase / c.duty, 0.0)
-        u = np.where(stance, 0.0, (phase - c.duty) / (1.0 - c.duty))
+        stance = self.stance()
+        s = np.where(stance, self.phase / c.duty, 0.0)
+        u = np.where(stance, 0.0, (self.phase - c.duty) / (1.0 - c.duty))
         smooth = u * u * (3.0 - 2.0 * u)
 
         x_lift = -v_leg_x * t_stance / 2
@@ -250,9 +249,7 @@ class GaitController:
         # Stance-force feed-forward: weight share plus height, pitch and roll PD, as ground reaction forces.
         # The clock's stance legs carry the feed-forward even before they touch down: loading only the feet
         # measured on the ground made 84 % of 64 robots fall within 2.56 s, against 3 % this way.
-        loaded = stance
-        n_loaded = loaded.sum(axis=1, keepdims=True)
-        share = np.where(loaded, 1.0 / np.maximum(n_loaded, 1), 0.0)
+        share = np.where(stance, 1.0 / np.maximum(stance.sum(axis=1, keepdims=True), 1), 0.0)
         vz = lin_vel_world[:, 2]
         f_total = c.mass * c.gravity + c.height_pd[0] * (self.height - height) - c.height_pd[1] * vz
         incline = -pitch
@@ -262,19 +259,20 @@ class GaitController:
             + c.pitch_integral * self.incline_integral
             + c.pitch_pd[1] * ang_vel_body[:, 1]
         )
-        m_roll = c.roll_pd[0] * (0.0 - roll) - c.roll_pd[1] * ang_vel_body[:, 0]
-        hx = np.where(loaded, hip_lev[..., 0], 0.0)
-        hy = np.where(loaded, hip_lev[..., 1], 0.0)
-        hx_c = np.where(loaded, hx - (hx * share).sum(axis=1, keepdims=True), 0.0)
-        hy_c = np.where(loaded, hy - (hy * share).sum(axis=1, keepdims=True), 0.0)
+        m_roll = -c.roll_pd[0] * roll - c.roll_pd[1] * ang_vel_body[:, 0]
+        # Stance hips relative to their centroid: the lever arms that turn moments into per-foot forces.
+        hx_c = np.where(stance, hip_lev[..., 0] - (hip_lev[..., 0] * share).sum(axis=1, keepdims=True), 0.0)
+        hy_c = np.where(stance, hip_lev[..., 1] - (hip_lev[..., 1] * share).sum(axis=1, keepdims=True), 0.0)
+        hx_norm = np.maximum((hx_c**2).sum(axis=1, keepdims=True), 1e-3)
+        hy_norm = np.maximum((hy_c**2).sum(axis=1, keepdims=True), 1e-3)
         fz = share * f_total[:, None]
-        fz += m_pitch[:, None] * hx_c / np.maximum((hx_c**2).sum(axis=1, keepdims=True), 1e-3)
-        fz += m_roll[:, None] * hy_c / np.maximum((hy_c**2).sum(axis=1, keepdims=True), 1e-3)
-        fz = np.clip(fz, 0.0, 2.0 * c.mass * c.gravity) * loaded
+        fz += m_pitch[:, None] * hx_c / hx_norm
+        fz += m_roll[:, None] * hy_c / hy_norm
+        fz = np.clip(fz, 0.0, 2.0 * c.mass * c.gravity) * stance
         # A yaw moment from opposite lateral pushes of front and hind feet drives the yaw rate to the heading
         # loop's; position sweeps alone turned the robot at about 40 % of the commanded rate.
         m_yaw = c.yaw_rate_gain * (yaw_rate - omega_world[:, 2])
-        fy = m_yaw[:, None] * hx_c / np.maximum((hx_c**2).sum(axis=1, keepdims=True), 1e-3)
+        fy = m_yaw[:, None] * hx_c / hx_norm
         fy = np.clip(fy, -c.friction_share * fz, c.friction_share * fz)
         f_head = np.stack([np.zeros_like(fz), fy, fz], axis=-1)
         # The foot pushes the ground with -f: tau = J^T (-f) with f rotated into the trunk frame.
