@@ -1,4 +1,4 @@
-"""The `dapper` command line."""
+"""The `dapper` command line: benchmarks, one experiment, sweeps and reports."""
 
 from __future__ import annotations
 
@@ -7,8 +7,31 @@ import json
 import sys
 from pathlib import Path
 
+from trainer.annotators import ANNOTATOR_KINDS
 from trainer.features.tasks import TASKS
+from trainer.loop.methods import METHODS
 from trainer.rl.config import PRESETS
+
+
+def _experiment_args(p: argparse.ArgumentParser, many: bool) -> None:
+    p.add_argument("--task", default="posture", choices=list(TASKS))
+    p.add_argument("--annotator", default="simulated", choices=ANNOTATOR_KINDS)
+    p.add_argument("--preset", default="fast", choices=list(PRESETS))
+    p.add_argument("--max-queries", type=int, default=500)
+    p.add_argument("--queries-per-iteration", type=int, default=10, help="N (default 10)")
+    p.add_argument("--alpha", type=float, default=1e-3, help="query-sampling temperature (default 1e-3)")
+    p.add_argument("--beta", type=float, default=0.6, help="weight of R_D in the policy reward (default 0.6)")
+    p.add_argument("--ppo-iterations", type=int, default=None, help="override J, the PPO iterations per policy")
+    p.add_argument("--out", type=Path, required=True)
+    if many:
+        p.add_argument("--methods", default="dapper,baseline,dapper-no-rd", help="comma-separated")
+        p.add_argument("--thresholds", default="medium", help="comma-separated: small, medium, large or numbers")
+        p.add_argument("--seeds", default="0,1", help="comma-separated")
+        p.add_argument("--jobs", type=int, default=None, help="runs at once (default: one per two cores)")
+    else:
+        p.add_argument("--method", default="dapper", help=f"one of: {', '.join(METHODS)}")
+        p.add_argument("--threshold", default="medium", help="small (0.2), medium (0.3), large (0.4) or a number")
+        p.add_argument("--seed", type=int, default=0)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -22,18 +45,92 @@ def _parser() -> argparse.ArgumentParser:
     train.add_argument("--seed", type=int, default=0)
     train.add_argument("--iterations", type=int, default=None, help="override the preset's PPO iterations")
     train.add_argument("--video", type=Path, default=None, help="also render an evaluation episode to this .webm")
+    run = sub.add_parser("run", help="one experiment with a scripted annotator; rerun with the same --out resumes")
+    _experiment_args(run, many=False)
+    sweep = sub.add_parser("sweep", help="methods x thresholds x seeds, each a resumable run under --out")
+    _experiment_args(sweep, many=True)
+    report = sub.add_parser("report", help="figures (PNG) and a markdown table from run directories")
+    report.add_argument("dirs", nargs="+", type=Path)
+    report.add_argument("--out", type=Path, default=None, help="where to write (default: the first directory)")
     return parser
+
+
+def _config(args: argparse.Namespace, **fields: object):
+    from trainer.loop import ExperimentConfig
+
+    return ExperimentConfig(
+        task=args.task,
+        annotator=args.annotator,
+        preset=args.preset,
+        max_queries=args.max_queries,
+        queries_per_iteration=args.queries_per_iteration,
+        alpha=args.alpha,
+        beta=args.beta,
+        ppo_iterations=args.ppo_iterations,
+        **fields,
+    ).validated()
+
+
+def _run(args: argparse.Namespace) -> dict:
+    from tqdm import tqdm
+
+    from trainer.loop import Experiment
+
+    cfg = _config(args, method=args.method, threshold=args.threshold, seed=args.seed)
+    bar = tqdm(total=cfg.max_queries, desc=f"{cfg.method} {cfg.task}", unit="query")
+
+    def progress(event: dict) -> None:
+        bar.n = event.get("queries", bar.n)
+        post = {"it": event["iteration"], "phase": event["phase"]}
+        if "step" in event:
+            post["step"] = f"{event['step']}/{event['steps']}"
+        if "d_pref" in event:
+            post["d_pref"] = f"{event['d_pref']:.3f}"
+        bar.set_postfix(post)
+        bar.refresh()
+
+    summary = Experiment(cfg, args.out, progress=progress).run()
+    bar.close()
+    return summary
+
+
+def _sweep(args: argparse.Namespace) -> list[dict]:
+    from trainer.loop.sweep import run_sweep, sweep_specs
+
+    base = _config(args)
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    thresholds = [t.strip() for t in args.thresholds.split(",") if t.strip()]
+    try:
+        seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
+    except ValueError:
+        raise ValueError(f"--seeds must be comma-separated integers, got {args.seeds!r}") from None
+    return run_sweep(sweep_specs(base, methods, thresholds, seeds, args.out), args.jobs)
 
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    if args.command == "bench" and args.bench == "train":
-        if args.video is not None and args.video.suffix.lower() != ".webm":
-            print(f"dapper: error: --video must end in .webm, got {args.video}", file=sys.stderr)
-            return 2
-        from trainer.bench import bench_train
+    try:
+        if args.command == "bench" and args.bench == "train":
+            if args.video is not None and args.video.suffix.lower() != ".webm":
+                raise ValueError(f"--video must end in .webm, got {args.video}")
+            from trainer.bench import bench_train
 
-        print(json.dumps(bench_train(args.preset, args.task, args.seed, args.video, args.iterations), indent=2))
+            print(json.dumps(bench_train(args.preset, args.task, args.seed, args.video, args.iterations), indent=2))
+        elif args.command == "run":
+            print(json.dumps(_run(args), indent=2))
+        elif args.command == "sweep":
+            print(json.dumps(_sweep(args), indent=2))
+        elif args.command == "report":
+            from trainer.loop.report import write_report
+
+            for path in write_report(args.dirs, args.out or args.dirs[0]):
+                print(path)
+    except ValueError as err:
+        print(f"dapper: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("dapper: interrupted; run the same command again to resume", file=sys.stderr)
+        return 130
     return 0
 
 

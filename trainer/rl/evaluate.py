@@ -38,10 +38,20 @@ class Rollout:
 
 
 def generate_trajectories(
-    policy: Policy, cfg: LagrangianPPOConfig, episodes: int, seed: int, episode_length: int | None = None
+    policy: Policy,
+    cfg: LagrangianPPOConfig,
+    episodes: int,
+    seed: int,
+    episode_length: int | None = None,
+    action_std: np.ndarray | None = None,
 ) -> Rollout:
-    """Roll out ``episodes`` episodes of ``policy`` in parallel, one per environment."""
+    """Roll out ``episodes`` episodes of ``policy`` in parallel, one per environment.
+
+    The policy acts deterministically (its mean) unless ``action_std`` gives Gaussian action noise, as in the
+    stochastic policy that collected its training data.
+    """
     length = episode_length or cfg.episode_length
+    noise = np.random.default_rng(seed)
     with QuadrupedEnv(episodes, cfg.action_space, length, seed=seed, nthread=cfg.nthread) as env:
         obs = env.reset()
         features = np.full((episodes, length, 6), np.nan)
@@ -54,7 +64,10 @@ def generate_trajectories(
         for t in range(length):
             running = ~ended
             # Read the state before the step resets finished episodes: the replay must show the fall.
-            batch = env.step(policy(obs))
+            action = policy(obs)
+            if action_std is not None:
+                action = action + noise.normal(0.0, 1.0, action.shape) * np.asarray(action_std)
+            batch = env.step(action)
             obs = batch.obs
             features[running, t] = batch.features[running]
             vx[running, t] = batch.velocity[running, 0]

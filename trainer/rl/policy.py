@@ -9,6 +9,15 @@ import numpy as np
 import torch
 
 
+class _ConstantAction(torch.nn.Module):
+    def __init__(self, action: torch.Tensor) -> None:
+        super().__init__()
+        self.register_buffer("action", action)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.action.expand(obs.shape[0], -1)
+
+
 class Policy:
     """Deterministic policy: observation normaliser, MLP and the Gaussian mean, no training state."""
 
@@ -21,6 +30,12 @@ class Policy:
         exported = actor.as_jit()
         exported.to("cpu").eval()
         return cls(torch.jit.script(exported), meta)
+
+    @classmethod
+    def constant(cls, action: np.ndarray, meta: dict) -> Policy:
+        """A policy that sends the same action whatever it observes (a fixed gait command)."""
+        module = torch.jit.script(_ConstantAction(torch.as_tensor(action, dtype=torch.float32)))
+        return cls(module, meta)
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         with torch.inference_mode():

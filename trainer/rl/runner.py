@@ -37,6 +37,9 @@ class TrainResult:
     wall_s: float
     history: list[dict] = field(default_factory=list)
     """Per-iteration statistics: reward, episode costs, multipliers, fall rate, losses, seconds."""
+    state: dict = field(default_factory=dict)
+    """Everything needed to continue this training later (``train_policy(..., resume=state)``): actor, critic,
+    optimiser and Lagrange multipliers; ``torch.save``-able."""
 
 
 def seed_everything(seed: int) -> None:
@@ -83,8 +86,13 @@ def train_policy(
     reward_fn: RewardFn,
     seed: int,
     progress: ProgressFn | None = None,
+    resume: dict | None = None,
 ) -> TrainResult:
-    """A new policy trained from scratch (fresh weights, fresh environments) on ``reward_fn``."""
+    """A new policy trained from scratch (fresh weights, fresh environments) on ``reward_fn``.
+
+    With ``resume`` (a previous result's ``state``) training continues from that policy instead: the PbRL
+    baseline keeps one policy across reward updates. The environments are fresh either way.
+    """
     start = time.perf_counter()
     seed_everything(seed)
     if cfg.torch_threads:
@@ -101,6 +109,9 @@ def train_policy(
             last.weight.mul_(cfg.init_output_scale)
             last.bias.zero_()
             alg.actor.distribution.std_param.copy_(torch.as_tensor(cfg.init_std * env.exploration))
+        if resume is not None:
+            alg.load(resume["algorithm"], None, strict=True)
+            vec.multipliers.values = np.asarray(resume["lambdas"], dtype=np.float64).copy()
         obs = vec.get_observations()
         alg.train_mode()
         history: list[dict] = []
@@ -136,8 +147,15 @@ def train_policy(
             history.append(stats)
             if progress is not None:
                 progress(it + 1, cfg.num_iterations, stats)
-        meta = {"config": cfg.to_dict(), "seed": seed, "num_obs": env.num_obs, "num_actions": env.num_actions}
+        meta = {
+            "config": cfg.to_dict(),
+            "seed": seed,
+            "num_obs": env.num_obs,
+            "num_actions": env.num_actions,
+            "action_std": alg.actor.distribution.std_param.detach().tolist(),
+        }
         policy = Policy.from_actor(alg.get_policy(), meta)
-        return TrainResult(policy, env_steps, time.perf_counter() - start, history)
+        state = {"algorithm": alg.save(), "lambdas": vec.multipliers.values.copy()}
+        return TrainResult(policy, env_steps, time.perf_counter() - start, history, state)
     finally:
         env.close()

@@ -1,0 +1,108 @@
+"""The DAPPER loop and the baselines end to end on the tiny preset, resuming, and config errors."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from trainer.loop import METHODS, Experiment, ExperimentConfig, read_jsonl, run_experiment
+
+ITERATION_KEYS = {
+    "iteration", "queries", "discriminable_rate", "d_pref", "min_d_pref", "features",
+    "policy_learning_s", "query_collection_s", "reward_update_s",
+}
+
+
+def tiny(method: str, max_queries: int = 20, **kw) -> ExperimentConfig:
+    return ExperimentConfig(method=method, preset="tiny", max_queries=max_queries, nthread=2, seed_policies=6,
+                            queries_per_iteration=5 if method.startswith("dapper") else 10, **kw)
+
+
+@pytest.mark.parametrize("method", sorted(METHODS))
+def test_every_method_runs_two_iterations(method, tmp_path):
+    cfg = tiny(method, max_queries=10 if method.startswith("dapper") else 20)
+    summary = run_experiment(cfg, tmp_path)
+    iterations = read_jsonl(tmp_path / "iterations.jsonl")
+    queries = read_jsonl(tmp_path / "queries.jsonl")
+    assert [it["iteration"] for it in iterations] == [1, 2]
+    assert all(it.keys() >= ITERATION_KEYS for it in iterations)
+    assert iterations[-1]["queries"] == len(queries) == summary["queries"]
+    assert summary["min_d_pref"] == min(it["d_pref"] for it in iterations)
+    assert set(json.loads((tmp_path / "config.json").read_text())) >= {"method", "task", "threshold", "seed"}
+    for q in queries:
+        assert q["y"] in (0.0, 0.5, 1.0)
+        assert set(q["features_x"]) == {"body_height", "body_incline", "gait_cycle_fl", "phase_fl_fr",
+                                        "phase_fl_rl", "phase_fl_rr"}
+        # The label convention: y = 1 means x was preferred, i.e. had the smaller error (simulated annotator).
+        if q["y"] != 0.5:
+            assert (q["y"] == 1.0) == (q["d_pref_x"] < q["d_pref_i"])
+            assert abs(q["d_pref_x"] - q["d_pref_i"]) > cfg.validated().threshold
+    pairs = [frozenset((q["policy_x"], q["policy_i"])) for q in queries]
+    if METHODS[method].policy_to_policy:
+        assert len(set(pairs)) == len(pairs)  # no pair asked twice
+        assert all(q["policy_i"] == f"it-{q['iteration']:04d}" != q["policy_x"] for q in queries)
+    else:
+        assert all(q["policy_x"] == q["policy_i"] and q["episode_x"] != q["episode_i"] for q in queries)
+    for it in iterations:
+        assert (tmp_path / "policies" / f"{it['policy_id']}.pt").exists()
+
+
+def test_interrupted_run_resumes_as_if_uninterrupted(tmp_path):
+    whole = run_experiment(tiny("dapper", max_queries=15), tmp_path / "whole")
+    part = tmp_path / "part"
+    run_experiment(tiny("dapper", max_queries=5), part)
+    # Fake a crash in the middle of iteration 2: half a line in each log and iteration 2's archive entry.
+    with (part / "iterations.jsonl").open("a") as fh:
+        fh.write('{"iteration": 2, "d_pr')
+    with (part / "queries.jsonl").open("a") as fh:
+        fh.write(json.dumps({"iteration": 2, "y": 1.0}) + "\n")
+    exp = Experiment(tiny("dapper", max_queries=15), part)
+    assert len(exp.iterations) == 1 and len(exp.queries) == 5
+    resumed = exp.run()
+    ours, theirs = read_jsonl(part / "iterations.jsonl"), read_jsonl(tmp_path / "whole" / "iterations.jsonl")
+    assert [it["d_pref"] for it in ours] == [it["d_pref"] for it in theirs]
+    assert read_jsonl(part / "queries.jsonl") == read_jsonl(tmp_path / "whole" / "queries.jsonl")
+    assert resumed["queries"] == whole["queries"] == 15
+
+
+def test_rerunning_a_finished_run_does_nothing(tmp_path):
+    first = run_experiment(tiny("baseline", max_queries=10), tmp_path)
+    again = run_experiment(tiny("baseline", max_queries=10), tmp_path)
+    assert again["iterations"] == first["iterations"] == 1
+
+
+def test_another_config_in_the_same_directory_is_refused(tmp_path):
+    run_experiment(tiny("baseline", max_queries=10), tmp_path)
+    with pytest.raises(ValueError, match="method: 'baseline' there, 'dapper' here"):
+        Experiment(tiny("dapper", max_queries=10), tmp_path)
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [
+        ("method", "ppo", "choose one of: dapper, dapper-no-rd, dapper-dm, baseline, surf"),
+        ("method", "pebble", "not implemented yet"),
+        ("task", "gallop", "choose one of: posture, trot_only, normal, crawl"),
+        ("threshold", "tiny", "small, medium, large"),
+        ("preset", "huge", "choose one of: tiny, fast, paper"),
+        ("annotator", "gpt", "simulated, noisy, overconfident"),
+        ("max_queries", 0, "max_queries must be at least 1"),
+    ],
+)
+def test_bad_choices_are_named(field, value, message):
+    with pytest.raises(ValueError, match=message):
+        ExperimentConfig(**{field: value}).validated()
+
+
+def test_paper_preset_cannot_be_seeded_with_gait_commands():
+    assert ExperimentConfig(preset="paper").validated().seed_policies == 0
+    with pytest.raises(ValueError, match="gait action space"):
+        ExperimentConfig(preset="paper", seed_policies=4).validated()
+
+
+def test_outputs_are_where_the_cli_documents_them(tmp_path: Path):
+    run_experiment(tiny("dapper", max_queries=5), tmp_path)
+    for name in ("config.json", "iterations.jsonl", "queries.jsonl", "summary.json", "policies/index.json"):
+        assert (tmp_path / name).exists(), name

@@ -1,0 +1,195 @@
+"""R_H, D, R_D, the combined reward and the query sampler: behaviour against hand-computed values."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from trainer.annotators import SimulatedAnnotator
+from trainer.annotators.base import Query
+from trainer.features import d_pref, get_task
+from trainer.preference import (
+    CombinedReward,
+    DiscriminabilityReward,
+    Discriminator,
+    DistanceReward,
+    PreferencePairs,
+    PreferenceRewardModel,
+    QuerySampler,
+)
+from trainer.sim.env import StepBatch
+
+POSTURE = get_task("posture")
+T = 32
+
+
+def posture_trajectories(n: int, rng: np.random.Generator, jitter: float = 0.01) -> np.ndarray:
+    """n trajectories (n, T, 6) at random points of the posture box, with small per-step jitter."""
+    height = rng.uniform(25, 65, n)[:, None] + rng.normal(0, 40 * jitter, (n, T))
+    incline = rng.uniform(-10, 10, n)[:, None] + rng.normal(0, 20 * jitter, (n, T))
+    f = np.zeros((n, T, 6))
+    f[..., 0], f[..., 1], f[..., 2], f[..., 3:] = height, incline, 0.4, 50.0
+    return f
+
+
+def labelled(n: int, threshold: float, seed: int) -> PreferencePairs:
+    rng = np.random.default_rng(seed)
+    fx, fi = posture_trajectories(n, rng), posture_trajectories(n, rng)
+    ann = SimulatedAnnotator(POSTURE, threshold)
+    y = np.array([ann.label(Query(k, 1, "x", 0, "i", 0, fx[k], fi[k])) for k in range(n)])
+    return PreferencePairs(fx, fi, y)
+
+
+def step_batch(features: np.ndarray, episode_step: np.ndarray) -> StepBatch:
+    n = len(features)
+    zeros = np.zeros(n)
+    return StepBatch(
+        obs=np.zeros((n, 1)), privileged=np.zeros((n, 1)), features=features, velocity=np.zeros((n, 2)),
+        yaw_deg=zeros, collisions=zeros, foot_contact=np.zeros((n, 4), bool), fell=zeros.astype(bool),
+        time_out=zeros.astype(bool), episode_step=episode_step,
+    )
+
+
+def test_reward_model_recovers_a_known_preference():
+    model = PreferenceRewardModel(POSTURE, seed=0)
+    stats = model.fit(labelled(300, 0.0, seed=1))
+    assert stats["pairs"] == 300 and stats["accuracy"] > 0.9
+    # Held-out trajectories: R_H's returns rank them as -d_pref does.
+    test = posture_trajectories(200, np.random.default_rng(2))
+    ret, err = model.returns(test), d_pref(test.mean(axis=1), POSTURE)
+    a, b = np.triu_indices(len(test), 1)
+    agree = np.sign(ret[a] - ret[b]) == -np.sign(err[a] - err[b])
+    assert agree.mean() > 0.85
+
+
+def test_reward_model_ignores_cant_decide_and_is_standardised():
+    pairs = labelled(200, 0.3, seed=3)
+    assert (pairs.y == 0.5).any()
+    stats = PreferenceRewardModel(POSTURE, seed=0).fit(pairs)
+    assert stats["pairs"] == int((pairs.y != 0.5).sum())
+    model = PreferenceRewardModel(POSTURE, seed=5)
+    box = np.zeros((4000, 6))
+    rng = np.random.default_rng(0)
+    box[:, 0], box[:, 1] = rng.uniform(25, 65, 4000), rng.uniform(-10, 10, 4000)
+    r = model.step_reward(box)
+    assert abs(r.mean()) < 0.1 and r.std() == pytest.approx(1.0, abs=0.1)
+    box[:10, 1] = np.nan  # an unmeasured task feature gets the box average, 0
+    assert np.all(model.step_reward(box)[:10] == 0.0)
+
+
+def test_reward_model_is_reproducible_from_its_seed():
+    pairs = labelled(100, 0.0, seed=4)
+    a, b = PreferenceRewardModel(POSTURE, seed=9), PreferenceRewardModel(POSTURE, seed=9)
+    a.fit(pairs), b.fit(pairs)
+    f = posture_trajectories(5, np.random.default_rng(0))
+    assert np.array_equal(a.returns(f), b.returns(f))
+
+
+def test_surf_pseudo_labels_only_confident_pairs():
+    model = PreferenceRewardModel(POSTURE, seed=0)
+    rng = np.random.default_rng(6)
+    pool = PreferencePairs(posture_trajectories(200, rng), posture_trajectories(200, rng), np.full(200, np.nan))
+    stats = model.fit(labelled(200, 0.0, seed=5), pool, crop=True)
+    assert 0.0 < stats["pseudo_labels"] < 1.0
+    assert stats["accuracy"] > 0.85
+
+
+def test_discriminator_is_symmetric_and_mc_stable():
+    d = Discriminator(POSTURE, seed=0)
+    rng = np.random.default_rng(0)
+    a, b = posture_trajectories(20, rng), posture_trajectories(20, rng)
+    h_a, h_b = d.embed(a), d.embed(b)
+    d.net.train()  # the same dropout mask on both orders gives the same logit
+    torch.manual_seed(1)
+    ab = d.net.logit(h_a, h_b)
+    torch.manual_seed(1)
+    ba = d.net.logit(h_b, h_a)
+    assert torch.equal(ab, ba)
+    estimates = np.stack([d.prob(a, b) for _ in range(20)])
+    spread = estimates.std(axis=0)
+    single = np.stack([d.prob_from_embeddings(h_a, h_b, samples=1) for _ in range(20)]).std(axis=0)
+    assert spread.mean() < 0.6 * single.mean()  # averaging 8 masks steadies the estimate
+
+
+def test_discriminator_learns_what_is_discriminable():
+    pairs = labelled(400, 0.2, seed=7)
+    d = Discriminator(POSTURE, seed=0)
+    stats = d.fit(pairs.features_x, pairs.features_i, pairs.y)
+    assert d.trained and 0.2 < stats["discriminable"] < 0.8
+    test = labelled(300, 0.2, seed=8)
+    p = d.prob(test.features_x, test.features_i)
+    assert ((p > 0.5) == (test.y != 0.5)).mean() > 0.8
+
+
+def test_discriminator_needs_both_kinds_of_label():
+    pairs = labelled(50, 0.99, seed=9)  # nothing is discriminable at this threshold
+    d = Discriminator(POSTURE, seed=0)
+    d.fit(pairs.features_x, pairs.features_i, pairs.y)
+    assert not d.trained
+
+
+def test_discriminability_reward_follows_the_partial_trajectory():
+    pairs = labelled(400, 0.3, seed=7)
+    d = Discriminator(POSTURE, seed=0)
+    d.fit(pairs.features_x, pairs.features_i, pairs.y)
+    archive = posture_trajectories(3, np.random.default_rng(1))
+    reward = DiscriminabilityReward(d, archive, mc_samples=64)
+    episode = posture_trajectories(2, np.random.default_rng(2))
+    for t in range(5):
+        r = reward(step_batch(episode[:, t], np.full(2, t)))
+    torch.manual_seed(0)
+    expected = d.prob_from_embeddings(d.embed(episode[:, :5])[:, None], d.embed(archive)[None], 256).mean(axis=1)
+    assert r == pytest.approx(expected, abs=0.05)
+    # A new episode restarts the running trajectory.
+    restarted = reward(step_batch(episode[:, 0], np.zeros(2, dtype=int)))
+    first = d.prob_from_embeddings(d.embed(episode[:, :1])[:, None], d.embed(archive)[None], 256).mean(axis=1)
+    assert restarted == pytest.approx(first, abs=0.05)
+
+
+def test_distance_reward_by_hand():
+    # Archive: one policy on target (45 cm, 0 deg). An episode at 25 cm, 0 deg: normalised distance
+    # (0.5 + 0) / sqrt(2); after a second step at 65 cm the running mean is back at 45 cm: distance 0.
+    archive = np.array([[45.0, 0.0, 0.4, 50.0, 50.0, 0.0]])
+    reward = DistanceReward(POSTURE, archive)
+    step = np.array([[25.0, 0.0, 0.4, 50.0, 50.0, 0.0]])
+    assert reward(step_batch(step, np.array([0]))) == pytest.approx([0.5 / math.sqrt(2)])
+    step[0, 0] = 65.0
+    assert reward(step_batch(step, np.array([1]))) == pytest.approx([0.0])
+
+
+def test_combined_reward_weights():
+    model = PreferenceRewardModel(POSTURE, seed=0)
+    archive = np.array([[45.0, 0.0, 0.4, 50.0, 50.0, 0.0]])
+    f = np.array([[25.0, 0.0, 0.4, 50.0, 50.0, 0.0]])
+    r_h = model.step_reward(f)[0]
+    r_d = 0.5 / math.sqrt(2)
+    both = CombinedReward(model, DistanceReward(POSTURE, archive), beta=0.6, scale=2.0)
+    assert both(step_batch(f, np.array([0])))[0] == pytest.approx(2.0 * (0.4 * r_h + 0.6 * r_d))
+    alone = CombinedReward(model, None, beta=0.6, scale=2.0)  # no R_D: beta has nothing to weigh
+    assert alone(step_batch(f, np.array([0])))[0] == pytest.approx(2.0 * r_h)
+
+
+def test_sampler_frequencies_match_the_softmax():
+    sampler = QuerySampler(alpha=2.0)
+    d = np.array([0.0, 0.5, 1.0])
+    p = sampler.probabilities(d)
+    assert p == pytest.approx(np.exp(2 * d) / np.exp(2 * d).sum())
+    rng = np.random.default_rng(0)
+    n = 6000
+    picks = [sampler.sample(["a", "b", "c"], d, 1, rng, "i", set())[0] for _ in range(n)]
+    freq = np.array([picks.count(k) / n for k in "abc"])
+    assert freq == pytest.approx(p, abs=3 * np.sqrt(p * (1 - p) / n).max())
+    # alpha = 1e-3 (the paper's): practically uniform.
+    assert QuerySampler(1e-3).probabilities(d) == pytest.approx(np.full(3, 1 / 3), abs=1e-3)
+
+
+def test_sampler_never_repeats_a_pair():
+    sampler = QuerySampler()
+    rng = np.random.default_rng(0)
+    taken = {frozenset(("a", "i")), frozenset(("c", "i"))}
+    picks = sampler.sample(["a", "b", "c", "d", "i"], np.zeros(5), 10, rng, "i", taken)
+    assert sorted(picks) == ["b", "d"]
+    assert sampler.sample(["a", "c"], np.zeros(2), 3, rng, "i", taken) == []

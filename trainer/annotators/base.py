@@ -1,0 +1,57 @@
+"""One interface for every annotator: queries go out, labels come back, possibly later and in any order.
+
+Label convention, fixed everywhere: y = P(pi_x preferred over pi_i). y = 1 says the partner x (an archived
+policy, or the first of two episodes in the baseline) is better, y = 0 says the current policy i is better,
+y = 0.5 says "can't decide". A human's answers arrive through the database (issue 4) by the same two calls.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+LABELS = (0.0, 0.5, 1.0)
+
+
+@dataclass
+class Query:
+    """Two trajectories to compare: x (the partner) and i (the current policy)."""
+
+    query_id: int
+    iteration: int
+    policy_x: str
+    episode_x: int
+    policy_i: str
+    episode_i: int
+    features_x: np.ndarray
+    """(T, 6) per-step features of x's trajectory in table units."""
+    features_i: np.ndarray
+
+
+class Annotator(Protocol):
+    def request(self, queries: Sequence[Query]) -> None:
+        """Hand queries to the annotator; returns at once."""
+
+    def collect(self) -> dict[int, float]:
+        """Labels that arrived since the last call, by query id; may be empty while answers are pending."""
+
+
+class InstantAnnotator:
+    """Base for annotators that answer every query as soon as it is requested."""
+
+    def __init__(self) -> None:
+        self._answers: dict[int, float] = {}
+
+    def label(self, query: Query) -> float:
+        raise NotImplementedError
+
+    def request(self, queries: Sequence[Query]) -> None:
+        for q in queries:
+            self._answers[q.query_id] = float(self.label(q))
+
+    def collect(self) -> dict[int, float]:
+        out, self._answers = self._answers, {}
+        return out

@@ -1,0 +1,456 @@
+"""The DAPPER loop (Algorithm 1) and the baselines through it: policy learning, query collection, reward update.
+
+A run lives in one directory: ``config.json``, ``iterations.jsonl`` (a line per finished iteration),
+``queries.jsonl`` (a line per labelled query), ``summary.json`` and ``policies/`` (the archive). An iteration's
+queries and its line are written only once its labels are in, each iteration draws its random numbers from
+(seed, iteration), and R_H and D are refitted from fresh weights on the stored labels, so a run that is
+interrupted anywhere and started again with the same directory continues exactly as if it had not stopped.
+
+Iteration 1 needs partners: the archive is seeded with ``seed_policies`` fixed gait commands drawn uniformly
+inside the controller's range on the task's features (no training; only their rollouts are stored). Without a
+seeded archive the simulated annotator answered "can't decide" to everything and every run deadlocked
+(research/dapper_cartoon.md); a seeded archive also lets iteration 1 ask N distinct pairs.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, fields, replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from trainer.annotators import ANNOTATOR_KINDS, Annotator, Query, make_annotator, parse_threshold
+from trainer.features.extractor import d_pref, policy_features
+from trainer.features.tasks import FEATURE_NAMES, Task, get_task
+from trainer.loop.methods import Method, get_method
+from trainer.preference.archive import ArchiveEntry, PolicyArchive, write_json_atomic
+from trainer.preference.discriminator import Discriminator
+from trainer.preference.reward_model import PreferencePairs, PreferenceRewardModel
+from trainer.preference.rewards import CombinedReward, DiscriminabilityReward, DistanceReward
+from trainer.preference.sampler import QuerySampler
+from trainer.rl.config import LagrangianPPOConfig, get_preset
+from trainer.rl.evaluate import Rollout, generate_trajectories
+from trainer.rl.policy import Policy
+from trainer.rl.runner import train_policy
+from trainer.sim.gait import N_GAIT_ACTIONS
+
+FEATURE_ACTION = {n: k for k, n in enumerate(FEATURE_NAMES)}
+"""Gait action dimension that commands each feature (height, incline, cycle, then the three phase offsets)."""
+SEED_COMMAND_RANGE = 0.8
+"""Seed policies' commands are uniform in +-0.8 of the action range: the extremes trip the controller."""
+
+ProgressFn = Callable[[dict], None]
+"""Called with {"phase", "iteration", "queries", ...} as the run moves on (the CLI's bar, the worker's ETA)."""
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    method: str = "dapper"
+    task: str = "posture"
+    annotator: str = "simulated"
+    threshold: float = 0.3
+    """d_disc below which the simulated annotators answer "can't decide" (medium)."""
+    preset: str = "fast"
+    seed: int = 0
+    max_queries: int = 500
+    queries_per_iteration: int = 10
+    """N."""
+    alpha: float = 1e-3
+    beta: float = 0.6
+    seed_policies: int | None = None
+    """Archive seeds for policy-to-policy methods; None: 10 with the gait action space, 0 with raw joints."""
+    convergence: float = 0.02
+    stop_at_convergence: bool = True
+    deadlock_breaker: bool = True
+    """While D has not seen both kinds of label (all "can't decide" so far, or none), DAPPER's R_D falls back to
+    Ours-DM's distance term, the label-free diversity push that broke every deadlock in the cartoon study."""
+    reward_scale: float = 0.15
+    ppo_iterations: int | None = None
+    """J override, e.g. the baseline's J in {300, 30, 10} of the calculation-time study."""
+    nthread: int | None = None
+    poll_interval: float = 1.0
+    """Seconds between checks for labels of an annotator that answers later (a human through the database)."""
+
+    RESUMABLE = ("max_queries", "stop_at_convergence", "nthread", "poll_interval")
+    """Fields a resumed run may change."""
+
+    def validated(self) -> ExperimentConfig:
+        """Check every choice (a ValueError naming the bad field and the choices) and resolve defaults."""
+        get_method(self.method)
+        get_task(self.task)
+        ppo = get_preset(self.preset)
+        if self.annotator not in (*ANNOTATOR_KINDS, "human"):
+            raise ValueError(
+                f"unknown annotator {self.annotator!r}; choose one of: {', '.join(ANNOTATOR_KINDS)}, human"
+            )
+        threshold = parse_threshold(self.threshold)
+        for name in ("max_queries", "queries_per_iteration"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
+        if not 0.0 <= self.beta <= 1.0:
+            raise ValueError(f"beta must be in [0, 1], got {self.beta}")
+        seeds = self.seed_policies
+        if seeds is None:
+            seeds = 10 if ppo.action_space == "gait" else 0
+        if seeds and ppo.action_space != "gait":
+            raise ValueError("seed_policies needs the gait action space (they are fixed gait commands); use 0")
+        return replace(self, threshold=threshold, seed_policies=seeds)
+
+    def to_dict(self) -> dict:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+def _append_jsonl(path: Path, rows: list[dict]) -> None:
+    with path.open("a") as fh:
+        for row in rows:
+            fh.write(json.dumps(row) + "\n")
+        fh.flush()
+        os.fsync(fh.fileno())
+
+
+def read_jsonl(path: Path) -> list[dict]:
+    """The complete lines of a JSONL file (a line cut short by a crash is dropped)."""
+    if not path.exists():
+        return []
+    rows = []
+    for line in path.read_text().splitlines():
+        try:
+            rows.append(json.loads(line))
+        except json.JSONDecodeError:
+            break
+    return rows
+
+
+def _named(features: np.ndarray) -> dict[str, float | None]:
+    return {n: (None if np.isnan(v) else round(float(v), 4)) for n, v in zip(FEATURE_NAMES, features, strict=True)}
+
+
+class Experiment:
+    """One run of one method; ``run()`` goes on from wherever ``out`` says the run stopped."""
+
+    def __init__(
+        self,
+        cfg: ExperimentConfig,
+        out: Path | str,
+        annotator: Annotator | None = None,
+        progress: ProgressFn | None = None,
+    ) -> None:
+        self.cfg = cfg.validated()
+        self.out = Path(out)
+        self.out.mkdir(parents=True, exist_ok=True)
+        self._check_config()
+        self.task: Task = get_task(self.cfg.task)
+        self.method: Method = get_method(self.cfg.method)
+        self.ppo: LagrangianPPOConfig = get_preset(
+            self.cfg.preset, num_iterations=self.cfg.ppo_iterations, nthread=self.cfg.nthread
+        )
+        self.annotator = annotator or make_annotator(
+            self.cfg.annotator, self.task, self.cfg.threshold, seed=self._seed("annotator")
+        )
+        self.progress = progress or (lambda _event: None)
+        self.sampler = QuerySampler(self.cfg.alpha)
+        self.archive = PolicyArchive(self.out / "policies")
+        self.iterations = read_jsonl(self.out / "iterations.jsonl")
+        done = self.iterations[-1]["iteration"] if self.iterations else 0
+        self.queries = [q for q in read_jsonl(self.out / "queries.jsonl") if q["iteration"] <= done]
+        # Rewrite both logs without anything an interrupted iteration left behind.
+        for name, rows in (("iterations.jsonl", self.iterations), ("queries.jsonl", self.queries)):
+            path = self.out / name
+            path.write_text("".join(json.dumps(r) + "\n" for r in rows))
+        self.archive.remove_after(done)
+        self._models: tuple[int, PreferenceRewardModel, Discriminator, dict] | None = None
+
+    # -- bookkeeping -------------------------------------------------------------------------------------------
+    def _check_config(self) -> None:
+        path = self.out / "config.json"
+        mine = self.cfg.to_dict()
+        if path.exists():
+            theirs = json.loads(path.read_text())
+            diff = [k for k in mine if k not in ExperimentConfig.RESUMABLE and theirs.get(k) != mine[k]]
+            if diff:
+                detail = ", ".join(f"{k}: {theirs.get(k)!r} there, {mine[k]!r} here" for k in diff)
+                raise ValueError(f"{self.out} holds a different run ({detail}); use another --out")
+        write_json_atomic(path, mine)
+
+    def _seed(self, *keys: object) -> int:
+        # Python's str hash is salted per process; words from the bytes keep seeds the same after a restart.
+        words = [self.cfg.seed] + [
+            int.from_bytes(k.encode()[:8].ljust(8, b"\0"), "little") % 2**31 if isinstance(k, str) else int(k)
+            for k in keys
+        ]
+        return int(np.random.SeedSequence(words).generate_state(1)[0] % 2**31)
+
+    @property
+    def total_queries(self) -> int:
+        return len(self.queries)
+
+    def _summary(self, wall_s: float) -> dict:
+        d = [it["d_pref"] for it in self.iterations]
+        converged = [it for it in self.iterations if it["d_pref"] < self.cfg.convergence]
+        labels = [q["y"] for q in self.queries]
+        return {
+            "method": self.cfg.method,
+            "task": self.cfg.task,
+            "threshold": self.cfg.threshold,
+            "seed": self.cfg.seed,
+            "iterations": len(self.iterations),
+            "queries": self.total_queries,
+            "converged": bool(converged),
+            "convergence_queries": converged[0]["queries_before"] if converged else None,
+            "convergence_iteration": converged[0]["iteration"] if converged else None,
+            "min_d_pref": min(d) if d else None,
+            "final_d_pref": d[-1] if d else None,
+            "discriminable_rate": float(np.mean([y != 0.5 for y in labels])) if labels else None,
+            "wall_s": wall_s,
+        }
+
+    def finished(self) -> bool:
+        if self.total_queries >= self.cfg.max_queries:
+            return True
+        return self.cfg.stop_at_convergence and any(it["d_pref"] < self.cfg.convergence for it in self.iterations)
+
+    # -- the loop ------------------------------------------------------------------------------------------------
+    def _wall(self) -> float:
+        """Seconds this run has been working, summed over every process that worked on it."""
+        return self._wall_before + time.perf_counter() - self._started
+
+    def run(self) -> dict:
+        self._wall_before = self.iterations[-1]["wall_s"] if self.iterations else 0.0
+        self._started = time.perf_counter()
+        if self.method.policy_to_policy:
+            self._seed_archive()
+        while not self.finished():
+            self.run_iteration(len(self.iterations) + 1)
+        summary = self._summary(self._wall())
+        write_json_atomic(self.out / "summary.json", summary)
+        return summary
+
+    def _seed_archive(self) -> None:
+        seeds = self.archive.ids("seed")
+        if len(seeds) >= self.cfg.seed_policies:
+            return
+        dims = [FEATURE_ACTION[n] for n in self.task.feature_names]
+        for k in range(len(seeds), self.cfg.seed_policies):
+            self.progress({"phase": "seeding archive", "iteration": 0, "step": k, "steps": self.cfg.seed_policies})
+            rng = np.random.default_rng(self._seed("seed-policy", k))
+            action = np.zeros(N_GAIT_ACTIONS)
+            action[dims] = rng.uniform(-SEED_COMMAND_RANGE, SEED_COMMAND_RANGE, len(dims))
+            policy = Policy.constant(action, {"kind": "seed", "action": action.tolist()})
+            rollout = generate_trajectories(policy, self.ppo, self.ppo.eval_episodes, self._seed("seed-rollout", k))
+            f_pi = np.nanmean(rollout.episode_features, axis=0)
+            entry = ArchiveEntry(f"seed-{k:02d}", "seed", 0, _named(f_pi), float(d_pref(f_pi, self.task)))
+            self.archive.add(entry, policy, rollout)
+
+    def _labelled_pairs(self, upto: int) -> PreferencePairs:
+        rows = [q for q in self.queries if q["iteration"] <= upto]
+        if not rows:
+            empty = np.zeros((0, self.ppo.episode_length, 6))
+            return PreferencePairs(empty, empty, np.zeros(0))
+        fx = np.stack([self.archive.features(q["policy_x"])[q["episode_x"]] for q in rows])
+        fi = np.stack([self.archive.features(q["policy_i"])[q["episode_i"]] for q in rows])
+        return PreferencePairs(fx, fi, np.array([q["y"] for q in rows], dtype=np.float64))
+
+    def _unlabelled_pairs(self, upto: int) -> PreferencePairs:
+        """SURF's unlabelled pool: 10 x N random episode pairs from each iteration's policy."""
+        fx, fi = [], []
+        for it in range(1, upto + 1):
+            bank = self.archive.features(f"it-{it:04d}")
+            rng = np.random.default_rng(self._seed("unlabelled", it))
+            a = rng.integers(len(bank), size=10 * self.cfg.queries_per_iteration)
+            b = (a + rng.integers(1, len(bank), size=len(a))) % len(bank)
+            fx.append(bank[a])
+            fi.append(bank[b])
+        return PreferencePairs(np.concatenate(fx), np.concatenate(fi), np.full(sum(len(f) for f in fx), np.nan))
+
+    def reward_models(self, upto: int) -> tuple[PreferenceRewardModel, Discriminator, dict]:
+        """R_H and D fitted on the labels of iterations 1..upto (fresh weights, seeded by ``upto``)."""
+        if self._models is not None and self._models[0] == upto:
+            return self._models[1:]
+        reward_model = PreferenceRewardModel(self.task, self._seed("reward-model", upto))
+        discriminator = Discriminator(self.task, self._seed("discriminator", upto))
+        pairs = self._labelled_pairs(upto)
+        stats: dict = {}
+        if len(pairs.y):
+            unlabelled = self._unlabelled_pairs(upto) if self.method.pseudo_labels else None
+            stats["reward_model"] = reward_model.fit(pairs, unlabelled, crop=self.method.crop)
+            if self.method.diversity == "discriminator":
+                stats["discriminator"] = discriminator.fit(pairs.features_x, pairs.features_i, pairs.y)
+        self._models = (upto, reward_model, discriminator, stats)
+        return reward_model, discriminator, stats
+
+    def _reward(self, reward_model: PreferenceRewardModel, discriminator: Discriminator) -> tuple[object, str]:
+        diversity, kind = None, "none"
+        if self.method.diversity == "discriminator":
+            if discriminator.trained:
+                trajectories = np.stack([self.archive.features(k)[0] for k in self.archive.ids()])
+                diversity, kind = DiscriminabilityReward(discriminator, trajectories), "discriminator"
+            elif self.cfg.deadlock_breaker:
+                diversity, kind = DistanceReward(self.task, self.archive.policy_features()), "distance (fallback)"
+        elif self.method.diversity == "distance":
+            diversity, kind = DistanceReward(self.task, self.archive.policy_features()), "distance"
+        return CombinedReward(reward_model, diversity, self.cfg.beta, self.cfg.reward_scale), kind
+
+    def _learn_policy(self, i: int, reward_fn) -> tuple[Policy, dict]:
+        def on_ppo(j: int, total: int, _stats: dict) -> None:
+            self.progress(
+                {"phase": "policy learning", "iteration": i, "step": j, "steps": total, "queries": self.total_queries}
+            )
+
+        resume = None
+        if not self.method.from_scratch and i > 1:
+            resume = torch.load(self.archive.root / f"it-{i - 1:04d}.state.pt", weights_only=False)
+        result = train_policy(self.ppo, reward_fn, self._seed("train", i), on_ppo, resume=resume)
+        if not self.method.from_scratch:
+            torch.save(result.state, self.archive.root / f"it-{i:04d}.state.pt")
+            stale = self.archive.root / f"it-{i - 2:04d}.state.pt"
+            stale.unlink(missing_ok=True)
+        last = result.history[-1]
+        return result.policy, {
+            "env_steps": result.env_steps,
+            "episode_costs": last["episode_costs"],
+            "lambdas": last["lambdas"],
+        }
+
+    def _evaluate(self, i: int, policy: Policy) -> tuple[Rollout, Rollout, np.ndarray]:
+        """(evaluation rollout, query bank, f(pi)). The baseline's bank is its stochastic policy's episodes, as
+        PbRL queries come from the experience the policy collects; DAPPER's is the evaluation itself."""
+        self.progress({"phase": "evaluation", "iteration": i, "queries": self.total_queries})
+        evaluation = generate_trajectories(policy, self.ppo, self.ppo.eval_episodes, self._seed("eval", i))
+        bank = evaluation
+        if not self.method.policy_to_policy:
+            bank = generate_trajectories(
+                policy,
+                self.ppo,
+                self.ppo.eval_episodes,
+                self._seed("bank", i),
+                action_std=np.asarray(policy.meta["action_std"]),
+            )
+        return evaluation, bank, np.nanmean(evaluation.episode_features, axis=0)
+
+    def _make_queries(self, i: int, current: str, n: int, discriminator: Discriminator) -> tuple[list[Query], dict]:
+        rng = np.random.default_rng(self._seed("queries", i))
+        bank_i = self.archive.features(current)
+        info: dict = {}
+        if self.method.policy_to_policy:
+            candidates = [k for k in self.archive.ids() if k != current]
+            if discriminator.trained:
+                probs = np.array([discriminator.prob(self.archive.features(k)[0], bank_i[0]) for k in candidates])
+            else:
+                probs = np.full(len(candidates), 0.5)
+            taken = {frozenset((q["policy_x"], q["policy_i"])) for q in self.queries}
+            partners = self.sampler.sample(candidates, probs, n, rng, current, taken)
+            info["partner_d_mean"] = float(probs.mean()) if len(probs) else None
+            pairs = [
+                (x, int(rng.integers(len(self.archive.features(x)))), int(rng.integers(len(bank_i)))) for x in partners
+            ]
+        else:
+            first = rng.choice(len(bank_i), size=n, replace=len(bank_i) < 2 * n)
+            second = (first + rng.integers(1, len(bank_i), size=n)) % len(bank_i)
+            pairs = [(current, int(a), int(b)) for a, b in zip(first, second, strict=True)]
+        queries = [
+            Query(self.total_queries + k, i, x, ex, current, ei, self.archive.features(x)[ex], bank_i[ei])
+            for k, (x, ex, ei) in enumerate(pairs)
+        ]
+        return queries, info
+
+    def _collect(self, queries: list[Query]) -> dict[int, float]:
+        self.annotator.request(queries)
+        answers: dict[int, float] = {}
+        while len(answers) < len(queries):
+            answers.update(self.annotator.collect())
+            if len(answers) < len(queries):
+                time.sleep(self.cfg.poll_interval)
+        return answers
+
+    def run_iteration(self, i: int) -> dict:
+        t0 = time.perf_counter()
+        reward_model, discriminator, _ = self.reward_models(i - 1)
+        reward_fn, diversity_kind = self._reward(reward_model, discriminator)
+        policy, train_info = self._learn_policy(i, reward_fn)
+        evaluation, bank, f_pi = self._evaluate(i, policy)
+        current = f"it-{i:04d}"
+        error = float(d_pref(f_pi, self.task))
+        self.archive.add(ArchiveEntry(current, "learned", i, _named(f_pi), error), policy, bank)
+        t1 = time.perf_counter()
+
+        self.progress({"phase": "query collection", "iteration": i, "queries": self.total_queries})
+        n = min(self.cfg.queries_per_iteration, self.cfg.max_queries - self.total_queries)
+        queries, sample_info = self._make_queries(i, current, n, discriminator)
+        answers = self._collect(queries)
+        rows = []
+        for q in queries:
+            fx, fi = policy_features(q.features_x), policy_features(q.features_i)
+            rows.append(
+                {
+                    "query_id": q.query_id,
+                    "iteration": i,
+                    "policy_x": q.policy_x,
+                    "episode_x": q.episode_x,
+                    "policy_i": q.policy_i,
+                    "episode_i": q.episode_i,
+                    "features_x": _named(fx),
+                    "features_i": _named(fi),
+                    "d_pref_x": float(d_pref(fx, self.task)),
+                    "d_pref_i": float(d_pref(fi, self.task)),
+                    "y": answers[q.query_id],
+                }
+            )
+        t2 = time.perf_counter()
+
+        queries_before = self.total_queries
+        self.queries.extend(rows)
+        _, _, fit_stats = self.reward_models(i)
+        t3 = time.perf_counter()
+
+        labels = [r["y"] for r in rows]
+        all_labels = [q["y"] for q in self.queries]
+        previous_min = min((it["d_pref"] for it in self.iterations), default=math.inf)
+        within = (evaluation.costs <= self.ppo.cost_limit).all(axis=1) & ~evaluation.fell
+        line = {
+            "iteration": i,
+            "policy_id": current,
+            "queries_before": queries_before,
+            "queries": self.total_queries,
+            "discriminable_rate": float(np.mean([y != 0.5 for y in labels])) if labels else None,
+            "discriminable_rate_cumulative": float(np.mean([y != 0.5 for y in all_labels])) if all_labels else None,
+            "d_pref": error,
+            "min_d_pref": min(previous_min, error),
+            "features": _named(f_pi),
+            "constraint_satisfaction": float(within.mean()),
+            "fall_rate": float(evaluation.fell.mean()),
+            "diversity_reward": diversity_kind,
+            "policy_learning_s": t1 - t0,
+            "query_collection_s": t2 - t1,
+            "reward_update_s": t3 - t2,
+            "wall_s": self._wall(),
+            **train_info,
+            **sample_info,
+            **fit_stats,
+        }
+        _append_jsonl(self.out / "queries.jsonl", rows)
+        _append_jsonl(self.out / "iterations.jsonl", [line])
+        self.iterations.append(line)
+        write_json_atomic(self.out / "summary.json", self._summary(line["wall_s"]))
+        self.progress(
+            {
+                "phase": "iteration done",
+                "iteration": i,
+                "queries": self.total_queries,
+                "d_pref": error,
+                "discriminable_rate": line["discriminable_rate"],
+            }
+        )
+        return line
+
+
+def run_experiment(cfg: ExperimentConfig, out: Path | str, progress: ProgressFn | None = None) -> dict:
+    return Experiment(cfg, out, progress=progress).run()
+
+
+__all__ = ["Experiment", "ExperimentConfig", "read_jsonl", "run_experiment"]

@@ -1,0 +1,255 @@
+"""`dapper report DIR...`: the paper's figures and a markdown table from run directories.
+
+Figures: ``ex1a.png`` (discrimination rate, queries to converge, minimum d_pref per method and threshold),
+``ex1b.png`` (features of the learned policies per query number), ``threshold.png`` (queries to converge
+against the threshold), ``calculation_time.png`` (seconds per iteration by phase, and to convergence),
+``d_pref_curve.png`` (minimum d_pref against queries) and ``results.md``. A run that did not converge counts
+with its query budget, as the paper clips at 2,000 queries.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import defaultdict
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from trainer.features.tasks import FEATURE_INDEX, FEATURES, get_task
+from trainer.loop.experiment import read_jsonl
+from trainer.loop.sweep import threshold_label
+
+PHASES = ("policy_learning_s", "query_collection_s", "reward_update_s")
+
+
+@dataclass
+class Run:
+    path: Path
+    config: dict
+    iterations: list[dict]
+    summary: dict
+
+    @property
+    def key(self) -> tuple[str, float]:
+        return self.config["method"], self.config["threshold"]
+
+    @property
+    def convergence_queries(self) -> float:
+        """Queries before the first policy under the criterion; the budget when none got there."""
+        q = self.summary.get("convergence_queries")
+        return float(q) if q is not None else float(self.config["max_queries"])
+
+
+def load_runs(paths: list[Path]) -> list[Run]:
+    """Every run directory under the given paths (a run directory holds config.json and iterations.jsonl)."""
+    runs = []
+    for root in paths:
+        if not root.exists():
+            raise ValueError(f"{root} does not exist")
+        for config in sorted([root / "config.json", *root.glob("**/config.json")]):
+            if not config.exists() or not (config.parent / "iterations.jsonl").exists():
+                continue
+            iterations = read_jsonl(config.parent / "iterations.jsonl")
+            if not iterations:
+                continue
+            summary_path = config.parent / "summary.json"
+            summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
+            runs.append(Run(config.parent, json.loads(config.read_text()), iterations, summary))
+    unique = {r.path.resolve(): r for r in runs}
+    if not unique:
+        raise ValueError(f"no runs with finished iterations under {', '.join(map(str, paths))}")
+    kinds = {(r.config["task"], r.config["preset"]) for r in unique.values()}
+    if len(kinds) > 1:
+        found = ", ".join(f"{t}/{p}" for t, p in sorted(kinds))
+        raise ValueError(f"runs of several tasks/presets ({found}): report one task and preset at a time")
+    return list(unique.values())
+
+
+def _groups(runs: list[Run]) -> dict[tuple[str, float], list[Run]]:
+    groups: dict[tuple[str, float], list[Run]] = defaultdict(list)
+    for r in runs:
+        groups[r.key].append(r)
+    return dict(sorted(groups.items()))
+
+
+def _stats(values: list[float]) -> tuple[float, float]:
+    a = np.array([v for v in values if v is not None], dtype=float)
+    return (float(a.mean()), float(a.std())) if len(a) else (float("nan"), float("nan"))
+
+
+def _discriminable(run: Run) -> float | None:
+    return run.iterations[-1].get("discriminable_rate_cumulative")
+
+
+def table(runs: list[Run]) -> str:
+    lines = [
+        "| method | threshold | runs | converged | queries to converge | discrimination rate | min d_pref "
+        "| iterations | s / iteration |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for (method, threshold), group in _groups(runs).items():
+        conv = [r for r in group if r.summary.get("converged")]
+        q_mean, q_std = _stats([r.convergence_queries for r in group])
+        d_mean, d_std = _stats([_discriminable(r) for r in group])
+        m_mean, m_std = _stats([min(it["d_pref"] for it in r.iterations) for r in group])
+        per_it = _stats([np.mean([sum(it[p] for p in PHASES) for it in r.iterations]) for r in group])[0]
+        iters = _stats([len(r.iterations) for r in group])[0]
+        budget = max(r.config["max_queries"] for r in group)
+        lines.append(
+            f"| {method} | {threshold_label(threshold)} | {len(group)} | {len(conv)}/{len(group)} "
+            f"| {q_mean:.0f} ± {q_std:.0f} (budget {budget}) | {d_mean:.2f} ± {d_std:.2f} "
+            f"| {m_mean:.3f} ± {m_std:.3f} | {iters:.1f} | {per_it:.0f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def _by_method(runs: list[Run]) -> dict[str, dict[float, list[Run]]]:
+    out: dict[str, dict[float, list[Run]]] = defaultdict(dict)
+    for (method, threshold), group in _groups(runs).items():
+        out[method][threshold] = group
+    return out
+
+
+def figure_ex1a(runs: list[Run], path: Path) -> None:
+    fig = Figure(figsize=(6, 8))
+    axes = fig.subplots(3, 1, sharex=True)
+    panels = (
+        ("discrimination rate", _discriminable),
+        ("queries to converge", lambda r: r.convergence_queries),
+        ("min d_pref", lambda r: min(it["d_pref"] for it in r.iterations)),
+    )
+    for method, by_threshold in _by_method(runs).items():
+        thresholds = sorted(by_threshold)
+        for ax, (label, value) in zip(axes, panels, strict=True):
+            stats = [_stats([value(r) for r in by_threshold[t]]) for t in thresholds]
+            ax.errorbar(
+                thresholds, [s[0] for s in stats], yerr=[s[1] for s in stats], marker="o", capsize=3, label=method
+            )
+            ax.set_ylabel(label)
+    axes[2].axhline(0.02, color="red", linestyle="--", linewidth=1)
+    axes[2].set_xlabel("discriminability threshold (d_disc)")
+    ticks = sorted({r.config["threshold"] for r in runs})
+    axes[2].set_xticks(ticks, [threshold_label(t) for t in ticks])
+    axes[0].legend(fontsize=8)
+    fig.suptitle("Query efficiency (mean ± std over seeds)")
+    fig.set_layout_engine("tight")
+    fig.savefig(path, dpi=120)
+
+
+def figure_ex1b(runs: list[Run], path: Path) -> None:
+    """Learned policies in the plane of the task's first two features, coloured by the queries behind them;
+    grey crosses are the archive's seed policies."""
+    methods = sorted({r.config["method"] for r in runs})
+    fig = Figure(figsize=(4 * len(methods), 4))
+    axes = fig.subplots(1, len(methods), squeeze=False)
+    for ax, method in zip(axes[0], methods, strict=True):
+        group = [r for r in runs if r.config["method"] == method]
+        task = get_task(group[0].config["task"])
+        a, b = task.feature_names[:2] if len(task.feature_names) > 1 else (task.feature_names[0],) * 2
+        for r in group:
+            index = r.path / "policies" / "index.json"
+            seeds = (
+                [e["features"] for e in json.loads(index.read_text()) if e["kind"] == "seed"] if index.exists() else []
+            )
+            ax.scatter([f[a] for f in seeds], [f[b] for f in seeds], marker="x", color="grey", s=18)
+            its = r.iterations
+            sc = ax.scatter(
+                [it["features"][a] for it in its],
+                [it["features"][b] for it in its],
+                c=[it["queries_before"] for it in its],
+                cmap="viridis",
+                s=18,
+                vmin=0,
+                vmax=max(g.config["max_queries"] for g in group),
+            )
+        ax.axvline(task.targets[a], color="red", linestyle="--", linewidth=1)
+        ax.axhline(task.targets[b], color="red", linestyle="--", linewidth=1)
+        for name, setter in ((a, ax.set_xlim), (b, ax.set_ylim)):
+            spec = FEATURES[FEATURE_INDEX[name]]
+            setter(spec.low, spec.high)
+        ax.set_xlabel(f"{a} [{FEATURES[FEATURE_INDEX[a]].unit}]")
+        ax.set_ylabel(f"{b} [{FEATURES[FEATURE_INDEX[b]].unit}]")
+        ax.set_title(method)
+    fig.colorbar(sc, ax=axes[0].tolist(), label="queries")
+    fig.savefig(path, dpi=120)
+
+
+def figure_threshold(runs: list[Run], path: Path) -> None:
+    fig = Figure(figsize=(6, 4))
+    ax = fig.subplots()
+    for method, by_threshold in _by_method(runs).items():
+        thresholds = sorted(by_threshold)
+        stats = [_stats([r.convergence_queries for r in by_threshold[t]]) for t in thresholds]
+        ax.errorbar(thresholds, [s[0] for s in stats], yerr=[s[1] for s in stats], marker="o", capsize=3, label=method)
+    ax.set_xlabel("discriminability threshold (d_disc)")
+    ax.set_ylabel("queries to converge (clipped at the budget)")
+    ax.legend(fontsize=8)
+    fig.set_layout_engine("tight")
+    fig.savefig(path, dpi=120)
+
+
+def figure_calculation_time(runs: list[Run], path: Path) -> None:
+    groups = _groups(runs)
+    labels = [f"{m}\n{threshold_label(t)}" for m, t in groups]
+    fig = Figure(figsize=(max(8, 1.6 * len(labels)), 4))
+    left, right = fig.subplots(1, 2)
+    bottom = np.zeros(len(groups))
+    for phase in PHASES:
+        mean = np.array([np.mean([np.mean([it[phase] for it in r.iterations]) for r in g]) for g in groups.values()])
+        left.bar(labels, mean, bottom=bottom, label=phase.removesuffix("_s").replace("_", " "))
+        bottom += mean
+    left.set_ylabel("seconds per iteration")
+    left.legend(fontsize=8)
+    to_converge = []
+    for g in groups.values():
+        times = [next((it["wall_s"] for it in r.iterations if it["d_pref"] < 0.02), np.nan) for r in g]
+        to_converge.append(_stats([t for t in times if not np.isnan(t)]))
+    right.bar(labels, [s[0] for s in to_converge], yerr=[s[1] for s in to_converge], capsize=3)
+    right.set_ylabel("seconds to converge (converged runs)")
+    if all(np.isnan(s[0]) for s in to_converge):
+        right.text(0.5, 0.5, "no run converged", transform=right.transAxes, ha="center", va="center")
+    fig.set_layout_engine("tight")
+    fig.savefig(path, dpi=120)
+
+
+def figure_d_pref_curve(runs: list[Run], path: Path) -> None:
+    fig = Figure(figsize=(6, 4))
+    ax = fig.subplots()
+    colours = {}
+    for r in runs:
+        key = f"{r.config['method']} ({threshold_label(r.config['threshold'])})"
+        line = ax.plot(
+            [it["queries"] for it in r.iterations],
+            [it["min_d_pref"] for it in r.iterations],
+            color=colours.get(key),
+            alpha=0.8,
+            label=None if key in colours else key,
+        )
+        colours.setdefault(key, line[0].get_color())
+    ax.axhline(0.02, color="red", linestyle="--", linewidth=1)
+    ax.set_yscale("log")
+    ax.set_xlabel("queries")
+    ax.set_ylabel("minimum d_pref so far")
+    ax.legend(fontsize=8)
+    fig.set_layout_engine("tight")
+    fig.savefig(path, dpi=120)
+
+
+def write_report(paths: list[Path], out: Path) -> list[Path]:
+    runs = load_runs(paths)
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for name, draw in (
+        ("ex1a.png", figure_ex1a),
+        ("ex1b.png", figure_ex1b),
+        ("threshold.png", figure_threshold),
+        ("calculation_time.png", figure_calculation_time),
+        ("d_pref_curve.png", figure_d_pref_curve),
+    ):
+        draw(runs, out / name)
+        written.append(out / name)
+    (out / "results.md").write_text(table(runs))
+    written.append(out / "results.md")
+    return written

@@ -1,0 +1,70 @@
+"""`dapper sweep`: methods x thresholds x seeds as independent runs, in parallel up to the cores.
+
+Each run is a plain, picklable ``RunSpec`` executed by ``run_spec``; nothing here depends on the process pool,
+so a distributed engine can take the same list (with Ray: ``ray.get([ray.remote(run_spec).remote(s) for s in
+specs])``). Runs resume, so a sweep that is interrupted is finished by starting it again.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+from collections.abc import Iterable
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from tqdm import tqdm
+
+from trainer.annotators import THRESHOLDS
+from trainer.loop.experiment import ExperimentConfig, run_experiment
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    cfg: ExperimentConfig
+    out: str
+
+
+def threshold_label(value: float) -> str:
+    names = {v: k for k, v in THRESHOLDS.items()}
+    return names.get(value, f"{value:g}")
+
+
+def sweep_specs(
+    base: ExperimentConfig, methods: Iterable[str], thresholds: Iterable[float], seeds: Iterable[int], root: Path
+) -> list[RunSpec]:
+    """One run per combination, each in ``root/<method>_<threshold>_s<seed>``; every config is validated first."""
+    specs = []
+    for method in methods:
+        for threshold in thresholds:
+            for seed in seeds:
+                cfg = replace(base, method=method, threshold=threshold, seed=seed).validated()
+                name = f"{method}_{threshold_label(cfg.threshold)}_s{seed}"
+                specs.append(RunSpec(cfg, str(root / name)))
+    return specs
+
+
+def run_spec(spec: RunSpec) -> dict:
+    return run_experiment(spec.cfg, spec.out)
+
+
+def run_sweep(specs: list[RunSpec], jobs: int | None = None) -> list[dict]:
+    """Run every spec; ``jobs`` processes at once (default: one per two cores), each with its share of cores."""
+    cores = os.cpu_count() or 1
+    jobs = max(1, min(jobs or max(1, cores // 2), len(specs)))
+    threads = max(1, cores // jobs)
+    specs = [replace(s, cfg=replace(s.cfg, nthread=s.cfg.nthread or threads)) for s in specs]
+    results: list[dict] = []
+    bar = tqdm(total=len(specs), desc="sweep", unit="run")
+    if jobs == 1:
+        for spec in specs:
+            results.append(run_spec(spec))
+            bar.update(1)
+    else:
+        with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+            for future in as_completed([pool.submit(run_spec, s) for s in specs]):
+                results.append(future.result())
+                bar.update(1)
+    bar.close()
+    return results

@@ -1,0 +1,161 @@
+"""R_H: the preference reward model, an MLP on per-step task features fitted to labels by Bradley-Terry.
+
+Bradley-Terry compares trajectory returns; a return here is the mean of the per-step reward over the valid steps
+(the sum divided by its length), which is the paper's sum at a fixed temperature and keeps trajectories that
+fell early comparable. Only y in {0, 1} trains R_H (Eq. proposed_preference_loss); "can't decide" trains D.
+
+The model is refitted from fresh weights after every reward update with a seed, so a resumed run reproduces an
+uninterrupted one, and its per-step reward is standardised by its mean and spread over the whole normalised
+feature box: R_H's Bradley-Terry scale is arbitrary, and without a fixed scale beta in r = (1-beta) R_H +
+beta R_D would have no meaning (research/dapper_cartoon.md, point 3).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import nn
+
+from trainer.features.tasks import Task
+from trainer.preference.features import masked_mean, task_inputs
+
+
+@dataclass(frozen=True)
+class PreferenceRewardConfig:
+    hidden_dims: tuple[int, ...] = (64, 64)
+    learning_rate: float = 1e-3
+    weight_decay: float = 1e-4
+    gradient_steps: int = 500
+    batch_size: int = 128
+    """Labelled pairs per gradient step (B-Pref's train batch)."""
+    normaliser_points: int = 4096
+    pseudo_label_threshold: float = 0.95
+    """SURF's tau: an unlabelled pair whose predicted preference is at least this confident gets a pseudo-label."""
+    pseudo_label_weight: float = 1.0
+    """SURF's lambda_u."""
+    crop_window: int = 5
+    crop_range: int = 5
+    """SURF's temporal cropping: each side is cut to a random window of T - 2*window +- range steps."""
+
+
+def mlp(inputs: int, hidden: tuple[int, ...], outputs: int, dropout: float = 0.0) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for width in hidden:
+        layers += [nn.Linear(inputs, width), nn.ELU()]
+        if dropout > 0:
+            layers.append(nn.Dropout(dropout))
+        inputs = width
+    layers.append(nn.Linear(inputs, outputs))
+    return nn.Sequential(*layers)
+
+
+@dataclass
+class PreferencePairs:
+    """Labelled trajectory pairs: features (P, T, 6) of the x and i sides and y = P(x preferred over i)."""
+
+    features_x: np.ndarray
+    features_i: np.ndarray
+    y: np.ndarray
+
+
+class PreferenceRewardModel:
+    def __init__(self, task: Task, seed: int, cfg: PreferenceRewardConfig | None = None) -> None:
+        self.task = task
+        self.cfg = cfg or PreferenceRewardConfig()
+        self.seed = seed
+        generator = torch.Generator().manual_seed(seed)
+        with torch.random.fork_rng():
+            torch.manual_seed(seed)
+            self.net = mlp(len(task.indices), self.cfg.hidden_dims, 1)
+        self._generator = generator
+        self.mean, self.std = 0.0, 1.0
+        self._update_normaliser()
+
+    def _raw(self, inputs: torch.Tensor) -> torch.Tensor:
+        return self.net(inputs).squeeze(-1)
+
+    def _update_normaliser(self) -> None:
+        box = torch.rand(self.cfg.normaliser_points, len(self.task.indices), generator=self._generator)
+        with torch.no_grad():
+            values = self._raw(box)
+        self.mean, self.std = float(values.mean()), max(float(values.std()), 1e-6)
+
+    def returns(self, features: np.ndarray) -> np.ndarray:
+        """Standardised return (mean standardised step reward) of trajectories (..., T, 6)."""
+        inputs, valid = task_inputs(features, self.task)
+        with torch.no_grad():
+            return ((masked_mean(self._raw(inputs), valid) - self.mean) / self.std).numpy()
+
+    def step_reward(self, features: np.ndarray) -> np.ndarray:
+        """Standardised per-step reward of (N, 6) features; 0 (the box average) where a feature is unmeasured."""
+        inputs, valid = task_inputs(features, self.task)
+        with torch.no_grad():
+            r = (self._raw(inputs) - self.mean) / self.std
+        return torch.where(valid, r, 0.0).numpy().astype(np.float64)
+
+    def _crop(self, valid: torch.Tensor) -> torch.Tensor:
+        """A random contiguous window per row of the validity mask (SURF's temporal cropping)."""
+        c = self.cfg
+        n, length = valid.shape
+        size = torch.randint(
+            length - 2 * c.crop_window - c.crop_range,
+            length - 2 * c.crop_window + c.crop_range + 1,
+            (n,),
+            generator=self._generator,
+        )
+        size = size.clamp(1, length)
+        start = (torch.rand(n, generator=self._generator) * (length - size + 1)).long()
+        t = torch.arange(length)
+        return valid & (t >= start[:, None]) & (t < (start + size)[:, None])
+
+    def _logits(self, inputs_x, valid_x, inputs_i, valid_i, crop: bool) -> torch.Tensor:
+        if crop:
+            valid_x, valid_i = self._crop(valid_x), self._crop(valid_i)
+        return masked_mean(self._raw(inputs_x), valid_x) - masked_mean(self._raw(inputs_i), valid_i)
+
+    def fit(self, pairs: PreferencePairs, unlabelled: PreferencePairs | None = None, crop: bool = False) -> dict:
+        """Fit on the decided labels (y in {0, 1}); the loop calls it on a freshly built model. Returns statistics.
+
+        ``unlabelled`` pairs (SURF) get pseudo-labels where the model is confident; ``crop`` turns on SURF's
+        temporal cropping for both kinds of pair.
+        """
+        c = self.cfg
+        decided = np.isin(pairs.y, (0.0, 1.0))
+        stats = {"pairs": int(decided.sum()), "loss": float("nan"), "accuracy": float("nan"), "pseudo_labels": 0.0}
+        if not decided.any():
+            return stats
+        xi, xv = task_inputs(pairs.features_x[decided], self.task)
+        ii, iv = task_inputs(pairs.features_i[decided], self.task)
+        y = torch.as_tensor(pairs.y[decided], dtype=torch.float32)
+        if unlabelled is not None and len(unlabelled.y):
+            ux, uxv = task_inputs(unlabelled.features_x, self.task)
+            ui, uiv = task_inputs(unlabelled.features_i, self.task)
+        opt = torch.optim.AdamW(self.net.parameters(), lr=c.learning_rate, weight_decay=c.weight_decay)
+        bce = nn.BCEWithLogitsLoss()
+        pseudo_share = []
+        for _ in range(c.gradient_steps):
+            idx = torch.randint(len(y), (min(c.batch_size, len(y)),), generator=self._generator)
+            loss = bce(self._logits(xi[idx], xv[idx], ii[idx], iv[idx], crop), y[idx])
+            if unlabelled is not None and len(unlabelled.y):
+                u = torch.randint(len(unlabelled.y), (c.batch_size,), generator=self._generator)
+                with torch.no_grad():
+                    p = torch.sigmoid(self._logits(ux[u], uxv[u], ui[u], uiv[u], crop=False))
+                confident = (torch.maximum(p, 1 - p) >= c.pseudo_label_threshold).float()
+                pseudo = (p >= 0.5).float()
+                per_pair = nn.functional.binary_cross_entropy_with_logits(
+                    self._logits(ux[u], uxv[u], ui[u], uiv[u], crop), pseudo, reduction="none"
+                )
+                loss = loss + c.pseudo_label_weight * (per_pair * confident).mean()
+                pseudo_share.append(float(confident.mean()))
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+        with torch.no_grad():
+            logits = self._logits(xi, xv, ii, iv, crop=False)
+            stats["loss"] = float(bce(logits, y))
+            stats["accuracy"] = float(((logits > 0).float() == y).float().mean())
+        stats["pseudo_labels"] = float(np.mean(pseudo_share)) if pseudo_share else 0.0
+        self._update_normaliser()
+        return stats

@@ -1,0 +1,98 @@
+"""The policy reward of a DAPPER iteration, r = scale * ((1 - beta) R_H + beta R_D), as a ``RewardFn``.
+
+R_D depends on the partial trajectory of each environment's running episode, so the reward objects keep one
+running sum per environment and restart it when a step is the first of an episode (``StepBatch.episode_step``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from trainer.features.tasks import Task
+from trainer.preference.discriminator import Discriminator
+from trainer.preference.features import task_inputs
+from trainer.preference.reward_model import PreferenceRewardModel
+from trainer.sim.env import StepBatch
+
+
+class _RunningMean:
+    """Per-environment mean over the valid steps of the running episode."""
+
+    def __init__(self) -> None:
+        self.total: torch.Tensor | None = None
+        self.count: torch.Tensor | None = None
+
+    def update(self, values: torch.Tensor, valid: torch.Tensor, first: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+        if self.total is None:
+            self.total, self.count = torch.zeros_like(values), torch.zeros(len(values))
+        restart = torch.as_tensor(first)
+        self.total[restart] = 0.0
+        self.count[restart] = 0.0
+        self.total += values * valid[:, None]
+        self.count += valid.float()
+        return self.total / self.count.clamp_min(1.0)[:, None], self.count > 0
+
+
+class DiscriminabilityReward:
+    """R_D(s_t, a_t) = mean over archived policies x of D((partial trajectory up to t), G(pi_x))."""
+
+    def __init__(self, discriminator: Discriminator, archive_features: np.ndarray, mc_samples: int = 2) -> None:
+        """``archive_features``: one trajectory (T, 6) per archived policy, stacked (M, T, 6). ``mc_samples`` is
+        smaller than for query sampling: R_D is evaluated every step, and a return sums over many masks anyway."""
+        self.d = discriminator
+        self.archive = discriminator.embed(archive_features)[None]  # (1, M, e)
+        self.mc_samples = mc_samples
+        self._mean = _RunningMean()
+
+    def __call__(self, batch: StepBatch) -> np.ndarray:
+        inputs, valid = task_inputs(batch.features, self.d.task)
+        with torch.no_grad():
+            h, seen = self._mean.update(self.d.net.embed(inputs), valid, batch.episode_step == 0)
+        p = self.d.prob_from_embeddings(h[:, None], self.archive, self.mc_samples).mean(axis=1)
+        return np.where(seen.numpy(), p, 0.0)
+
+
+class DistanceReward:
+    """Ours-DM's R_D': the mean feature distance (d_pref's scaled L1) of the running episode to each archived
+    policy's f(pi_x), maximised. The paper prints it with a minus sign while calling the variant distance
+    *maximisation*; a minus would pull every new policy onto the archive, so we follow the name."""
+
+    def __init__(self, task: Task, archive_policy_features: np.ndarray) -> None:
+        """``archive_policy_features``: f(pi_x) (M, 6) in table units."""
+        self.task = task
+        inputs, _ = task_inputs(archive_policy_features[:, None], task)
+        self.archive = inputs[:, 0]  # (M, k), normalised
+        self._mean = _RunningMean()
+
+    def __call__(self, batch: StepBatch) -> np.ndarray:
+        inputs, valid = task_inputs(batch.features, self.task)
+        f, seen = self._mean.update(inputs, valid, batch.episode_step == 0)
+        dist = (f[:, None] - self.archive[None]).abs().sum(-1) / np.sqrt(len(self.task.indices))
+        return np.where(seen.numpy(), dist.mean(1).numpy(), 0.0)
+
+
+class CombinedReward:
+    """r = scale * ((1 - beta) R_H + beta R_D), R_H standardised over the feature box, R_D in [0, 1].
+
+    ``scale`` brings r to the size of the stand-in reward -d_pref that the PPO presets were tuned on (its spread
+    over the Posture box is about 0.14), so the Lagrange multipliers keep their meaning.
+    """
+
+    def __init__(
+        self,
+        reward_model: PreferenceRewardModel,
+        diversity: DiscriminabilityReward | DistanceReward | None,
+        beta: float,
+        scale: float = 0.15,
+    ) -> None:
+        self.reward_model = reward_model
+        self.diversity = diversity
+        self.beta = beta if diversity is not None else 0.0
+        self.scale = scale
+
+    def __call__(self, batch: StepBatch) -> np.ndarray:
+        r = (1.0 - self.beta) * self.reward_model.step_reward(batch.features)
+        if self.diversity is not None and self.beta > 0:
+            r = r + self.beta * self.diversity(batch)
+        return self.scale * r
