@@ -10,14 +10,28 @@ import pytest
 from trainer.loop import METHODS, Experiment, ExperimentConfig, read_jsonl, run_experiment
 
 ITERATION_KEYS = {
-    "iteration", "queries", "discriminable_rate", "d_pref", "min_d_pref", "features",
-    "policy_learning_s", "query_collection_s", "reward_update_s",
+    "iteration",
+    "queries",
+    "discriminable_rate",
+    "d_pref",
+    "min_d_pref",
+    "features",
+    "policy_learning_s",
+    "query_collection_s",
+    "reward_update_s",
 }
 
 
 def tiny(method: str, max_queries: int = 20, **kw) -> ExperimentConfig:
-    return ExperimentConfig(method=method, preset="tiny", max_queries=max_queries, nthread=2, seed_policies=6,
-                            queries_per_iteration=5 if method.startswith("dapper") else 10, **kw)
+    return ExperimentConfig(
+        method=method,
+        preset="tiny",
+        max_queries=max_queries,
+        nthread=2,
+        seed_policies=6,
+        queries_per_iteration=5 if method.startswith("dapper") else 10,
+        **kw,
+    )
 
 
 @pytest.mark.parametrize("method", sorted(METHODS))
@@ -33,8 +47,14 @@ def test_every_method_runs_two_iterations(method, tmp_path):
     assert set(json.loads((tmp_path / "config.json").read_text())) >= {"method", "task", "threshold", "seed"}
     for q in queries:
         assert q["y"] in (0.0, 0.5, 1.0)
-        assert set(q["features_x"]) == {"body_height", "body_incline", "gait_cycle_fl", "phase_fl_fr",
-                                        "phase_fl_rl", "phase_fl_rr"}
+        assert set(q["features_x"]) == {
+            "body_height",
+            "body_incline",
+            "gait_cycle_fl",
+            "phase_fl_fr",
+            "phase_fl_rl",
+            "phase_fl_rr",
+        }
         # The label convention: y = 1 means x was preferred, i.e. had the smaller error (simulated annotator).
         if q["y"] != 0.5:
             assert (q["y"] == 1.0) == (q["d_pref_x"] < q["d_pref_i"])

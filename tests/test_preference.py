@@ -15,6 +15,7 @@ from trainer.preference import (
     CombinedReward,
     DiscriminabilityReward,
     Discriminator,
+    DiscriminatorConfig,
     DistanceReward,
     PreferencePairs,
     PreferenceRewardModel,
@@ -24,6 +25,8 @@ from trainer.sim.env import StepBatch
 
 POSTURE = get_task("posture")
 T = 32
+QUICK = DiscriminatorConfig(gradient_steps=200)
+"""For tests that need a trained D, not an accurate one."""
 
 
 def posture_trajectories(n: int, rng: np.random.Generator, jitter: float = 0.01) -> np.ndarray:
@@ -47,9 +50,16 @@ def step_batch(features: np.ndarray, episode_step: np.ndarray) -> StepBatch:
     n = len(features)
     zeros = np.zeros(n)
     return StepBatch(
-        obs=np.zeros((n, 1)), privileged=np.zeros((n, 1)), features=features, velocity=np.zeros((n, 2)),
-        yaw_deg=zeros, collisions=zeros, foot_contact=np.zeros((n, 4), bool), fell=zeros.astype(bool),
-        time_out=zeros.astype(bool), episode_step=episode_step,
+        obs=np.zeros((n, 1)),
+        privileged=np.zeros((n, 1)),
+        features=features,
+        velocity=np.zeros((n, 2)),
+        yaw_deg=zeros,
+        collisions=zeros,
+        foot_contact=np.zeros((n, 4), bool),
+        fell=zeros.astype(bool),
+        time_out=zeros.astype(bool),
+        episode_step=episode_step,
     )
 
 
@@ -102,11 +112,9 @@ def test_discriminator_is_symmetric_and_mc_stable():
     rng = np.random.default_rng(0)
     a, b = posture_trajectories(20, rng), posture_trajectories(20, rng)
     h_a, h_b = d.embed(a), d.embed(b)
-    d.net.train()  # the same dropout mask on both orders gives the same logit
-    torch.manual_seed(1)
-    ab = d.net.logit(h_a, h_b)
-    torch.manual_seed(1)
-    ba = d.net.logit(h_b, h_a)
+    # The same dropout masks on both orders give the same logits.
+    ab = d.net.logit(h_a, h_b, torch.Generator().manual_seed(1), samples=4)
+    ba = d.net.logit(h_b, h_a, torch.Generator().manual_seed(1), samples=4)
     assert torch.equal(ab, ba)
     estimates = np.stack([d.prob(a, b) for _ in range(20)])
     spread = estimates.std(axis=0)
@@ -126,21 +134,20 @@ def test_discriminator_learns_what_is_discriminable():
 
 def test_discriminator_needs_both_kinds_of_label():
     pairs = labelled(50, 0.99, seed=9)  # nothing is discriminable at this threshold
-    d = Discriminator(POSTURE, seed=0)
+    d = Discriminator(POSTURE, seed=0, cfg=QUICK)
     d.fit(pairs.features_x, pairs.features_i, pairs.y)
     assert not d.trained
 
 
 def test_discriminability_reward_follows_the_partial_trajectory():
-    pairs = labelled(400, 0.3, seed=7)
-    d = Discriminator(POSTURE, seed=0)
+    pairs = labelled(200, 0.2, seed=7)
+    d = Discriminator(POSTURE, seed=0, cfg=QUICK)
     d.fit(pairs.features_x, pairs.features_i, pairs.y)
     archive = posture_trajectories(3, np.random.default_rng(1))
     reward = DiscriminabilityReward(d, archive, mc_samples=64)
     episode = posture_trajectories(2, np.random.default_rng(2))
     for t in range(5):
         r = reward(step_batch(episode[:, t], np.full(2, t)))
-    torch.manual_seed(0)
     expected = d.prob_from_embeddings(d.embed(episode[:, :5])[:, None], d.embed(archive)[None], 256).mean(axis=1)
     assert r == pytest.approx(expected, abs=0.05)
     # A new episode restarts the running trajectory.

@@ -71,6 +71,12 @@ class ExperimentConfig:
     """While D has not seen both kinds of label (all "can't decide" so far, or none), DAPPER's R_D falls back to
     Ours-DM's distance term, the label-free diversity push that broke every deadlock in the cartoon study."""
     reward_scale: float = 0.15
+    """r is scaled to the stand-in reward's size, which the PPO presets were tuned on. With R_H fitted on 400
+    threshold-0 labels (nearly -d_pref), a fast-preset policy reached d_pref 0.038 at satisfaction 0.95 with
+    0.15, and 0.029 at satisfaction 0.75 with 0.3: larger rewards outweigh the constraint multipliers."""
+    rd_partners: int = 24
+    """R_D averages D over at most this many archived policies (a seeded subset per iteration): D runs for
+    every environment and step against each of them, about 0.1 ms per partner and step on 2 cores."""
     ppo_iterations: int | None = None
     """J override, e.g. the baseline's J in {300, 30, 10} of the calculation-time study."""
     nthread: int | None = None
@@ -284,11 +290,15 @@ class Experiment:
         self._models = (upto, reward_model, discriminator, stats)
         return reward_model, discriminator, stats
 
-    def _reward(self, reward_model: PreferenceRewardModel, discriminator: Discriminator) -> tuple[object, str]:
+    def _reward(self, i: int, reward_model: PreferenceRewardModel, discriminator: Discriminator) -> tuple[object, str]:
         diversity, kind = None, "none"
         if self.method.diversity == "discriminator":
             if discriminator.trained:
-                trajectories = np.stack([self.archive.features(k)[0] for k in self.archive.ids()])
+                ids = self.archive.ids()
+                if len(ids) > self.cfg.rd_partners:
+                    rng = np.random.default_rng(self._seed("rd-partners", i))
+                    ids = [ids[k] for k in sorted(rng.choice(len(ids), self.cfg.rd_partners, replace=False))]
+                trajectories = np.stack([self.archive.features(k)[0] for k in ids])
                 diversity, kind = DiscriminabilityReward(discriminator, trajectories), "discriminator"
             elif self.cfg.deadlock_breaker:
                 diversity, kind = DistanceReward(self.task, self.archive.policy_features()), "distance (fallback)"
@@ -371,7 +381,7 @@ class Experiment:
     def run_iteration(self, i: int) -> dict:
         t0 = time.perf_counter()
         reward_model, discriminator, _ = self.reward_models(i - 1)
-        reward_fn, diversity_kind = self._reward(reward_model, discriminator)
+        reward_fn, diversity_kind = self._reward(i, reward_model, discriminator)
         policy, train_info = self._learn_policy(i, reward_fn)
         evaluation, bank, f_pi = self._evaluate(i, policy)
         current = f"it-{i:04d}"

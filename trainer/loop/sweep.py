@@ -34,11 +34,15 @@ def threshold_label(value: float) -> str:
 def sweep_specs(
     base: ExperimentConfig, methods: Iterable[str], thresholds: Iterable[float], seeds: Iterable[int], root: Path
 ) -> list[RunSpec]:
-    """One run per combination, each in ``root/<method>_<threshold>_s<seed>``; every config is validated first."""
+    """One run per combination, each in ``root/<method>_<threshold>_s<seed>``; every config is validated first.
+
+    Seeds vary slowest, so a sweep cut short has every method and threshold at its first seeds.
+    """
     specs = []
-    for method in methods:
+    methods, thresholds = list(methods), list(thresholds)
+    for seed in seeds:
         for threshold in thresholds:
-            for seed in seeds:
+            for method in methods:
                 cfg = replace(base, method=method, threshold=threshold, seed=seed).validated()
                 name = f"{method}_{threshold_label(cfg.threshold)}_s{seed}"
                 specs.append(RunSpec(cfg, str(root / name)))

@@ -13,6 +13,7 @@ prefix, so that D's answer on the partial trajectories R_D feeds it is learned r
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -41,23 +42,43 @@ class DiscriminatorConfig:
 
 
 class DiscriminatorNet(nn.Module):
+    """Embedding h, then the head g with dropout whose masks come from a caller's generator: Monte Carlo
+    samples are then reproducible and cheap to draw at once, without touching torch's global generator."""
+
     def __init__(self, inputs: int, cfg: DiscriminatorConfig) -> None:
         super().__init__()
         self.embed = mlp(inputs, (cfg.embedding_dim * 2,), cfg.embedding_dim)
-        self.head = mlp(2 * cfg.embedding_dim, cfg.hidden_dims, 1, dropout=cfg.dropout)
+        widths = (2 * cfg.embedding_dim, *cfg.hidden_dims)
+        self.hidden = nn.ModuleList(nn.Linear(a, b) for a, b in itertools.pairwise(widths))
+        self.out = nn.Linear(widths[-1], 1)
+        self.dropout = cfg.dropout
 
     def embedding(self, inputs: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
         return masked_mean(self.embed(inputs), valid)
 
-    def logit(self, h_a: torch.Tensor, h_b: torch.Tensor) -> torch.Tensor:
-        return self.head(torch.cat([h_a + h_b, (h_a - h_b).abs()], dim=-1)).squeeze(-1)
+    def logit(
+        self, h_a: torch.Tensor, h_b: torch.Tensor, masks: torch.Generator | None, samples: int = 1, shared: bool = True
+    ) -> torch.Tensor:
+        """Logits (samples, ...) of D(a, b); ``masks`` None switches dropout off (and returns one sample).
+
+        With ``shared`` each sample is one thinned network applied to every pair (Monte Carlo dropout; drawing
+        a mask per pair made R_D several times slower); training draws a mask per pair.
+        """
+        x = torch.cat([h_a + h_b, (h_a - h_b).abs()], dim=-1)
+        x = x.unsqueeze(0).expand(samples if masks is not None else 1, *x.shape)
+        for layer in self.hidden:
+            x = nn.functional.elu(layer(x))
+            if masks is not None and self.dropout > 0:
+                shape = (x.shape[0], *[1] * (x.dim() - 2), x.shape[-1]) if shared else x.shape
+                keep = torch.rand(shape, generator=masks) >= self.dropout
+                x = x * keep / (1.0 - self.dropout)
+        return self.out(x).squeeze(-1)
 
 
 class Discriminator:
     def __init__(self, task: Task, seed: int, cfg: DiscriminatorConfig | None = None) -> None:
         self.task = task
         self.cfg = cfg or DiscriminatorConfig()
-        self.seed = seed
         self._generator = torch.Generator().manual_seed(seed)
         with torch.random.fork_rng():
             torch.manual_seed(seed)
@@ -73,11 +94,9 @@ class Discriminator:
 
     def prob_from_embeddings(self, h_a: torch.Tensor, h_b: torch.Tensor, samples: int | None = None) -> np.ndarray:
         """Monte Carlo dropout mean of D over ``samples`` masks (default ``mc_samples``); h_a and h_b broadcast."""
-        self.net.train()
-        with torch.no_grad(), torch.random.fork_rng():
-            torch.manual_seed(int(torch.randint(2**31 - 1, (1,), generator=self._generator)))
-            samples = [torch.sigmoid(self.net.logit(h_a, h_b)) for _ in range(samples or self.cfg.mc_samples)]
-        return torch.stack(samples).mean(0).numpy().astype(np.float64)
+        with torch.no_grad():
+            logits = self.net.logit(h_a, h_b, self._generator, samples or self.cfg.mc_samples)
+        return torch.sigmoid(logits).mean(0).numpy().astype(np.float64)
 
     def prob(self, features_a: np.ndarray, features_b: np.ndarray) -> np.ndarray:
         """D(G(a), G(b)) for trajectories (..., T, 6) on both sides."""
@@ -100,20 +119,20 @@ class Discriminator:
         length = xv.shape[-1]
         opt = torch.optim.AdamW(self.net.parameters(), lr=c.learning_rate, weight_decay=c.weight_decay)
         bce = nn.BCEWithLogitsLoss()
-        self.net.train()
-        with torch.random.fork_rng():  # dropout draws from the global generator: seed it, leave it as it was
-            torch.manual_seed(self.seed)
-            for _ in range(c.gradient_steps):
-                idx = torch.randint(len(target), (min(c.batch_size, len(target)),), generator=self._generator)
-                prefix = torch.randint(min(c.min_prefix, length), length + 1, (len(idx),), generator=self._generator)
-                cut = xv[idx] & (torch.arange(length) < prefix[:, None])
-                h_x, h_i = self.net.embedding(xi[idx], xv[idx]), self.net.embedding(ii[idx], iv[idx])
-                h_cut = self.net.embedding(xi[idx], cut)
-                logits = torch.cat([self.net.logit(h_x, h_i), self.net.logit(h_cut, h_i)])
-                loss = bce(logits, target[idx].repeat(2))
-                opt.zero_grad()
-                loss.backward()
-                opt.step()
+        g = self._generator
+        for _ in range(c.gradient_steps):
+            idx = torch.randint(len(target), (min(c.batch_size, len(target)),), generator=g)
+            prefix = torch.randint(min(c.min_prefix, length), length + 1, (len(idx),), generator=g)
+            cut = xv[idx] & (torch.arange(length) < prefix[:, None])
+            h_x, h_i = self.net.embedding(xi[idx], xv[idx]), self.net.embedding(ii[idx], iv[idx])
+            h_cut = self.net.embedding(xi[idx], cut)
+            logits = torch.cat(
+                [self.net.logit(h_x, h_i, g, shared=False)[0], self.net.logit(h_cut, h_i, g, shared=False)[0]]
+            )
+            loss = bce(logits, target[idx].repeat(2))
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
         self.trained = True
         p = self.prob(features_x, features_i)
         stats["loss"] = float(bce(torch.logit(torch.as_tensor(p).clamp(1e-6, 1 - 1e-6)).float(), target))

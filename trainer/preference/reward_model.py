@@ -40,12 +40,10 @@ class PreferenceRewardConfig:
     """SURF's temporal cropping: each side is cut to a random window of T - 2*window +- range steps."""
 
 
-def mlp(inputs: int, hidden: tuple[int, ...], outputs: int, dropout: float = 0.0) -> nn.Sequential:
+def mlp(inputs: int, hidden: tuple[int, ...], outputs: int) -> nn.Sequential:
     layers: list[nn.Module] = []
     for width in hidden:
         layers += [nn.Linear(inputs, width), nn.ELU()]
-        if dropout > 0:
-            layers.append(nn.Dropout(dropout))
         inputs = width
     layers.append(nn.Linear(inputs, outputs))
     return nn.Sequential(*layers)
