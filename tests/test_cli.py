@@ -40,3 +40,54 @@ def test_bad_task_and_preset_are_clear_errors():
     assert proc.returncode == 2 and "tiny" in proc.stderr and "Traceback" not in proc.stderr
     proc = _dapper("bench", "train", "--video", "out.mp4")
     assert proc.returncode == 2 and ".webm" in proc.stderr
+
+
+def test_run_resume_and_report(tmp_path):
+    out = tmp_path / "run"
+    args = ("run", "--method", "dapper", "--preset", "tiny", "--max-queries", "10", "--out", str(out))
+    proc = _dapper(*args)
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout)
+    assert summary["queries"] == 10 and {"converged", "convergence_queries", "min_d_pref", "wall_s"} <= summary.keys()
+    again = _dapper(*args)  # finished: resuming does no more work and reports the same run
+    assert again.returncode == 0 and json.loads(again.stdout)["iterations"] == summary["iterations"]
+    proc = _dapper("report", str(out), "--out", str(tmp_path / "report"))
+    assert proc.returncode == 0, proc.stderr
+    for name in ("ex1a.png", "ex1b.png", "threshold.png", "calculation_time.png", "d_pref_curve.png"):
+        assert (tmp_path / "report" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    table = (tmp_path / "report" / "results.md").read_text()
+    assert "| dapper | medium | 1 |" in table
+
+
+def test_sweep_runs_each_combination(tmp_path):
+    proc = _dapper(
+        "sweep",
+        "--preset",
+        "tiny",
+        "--methods",
+        "baseline,dapper-no-rd",
+        "--thresholds",
+        "small",
+        "--seeds",
+        "3",
+        "--max-queries",
+        "10",
+        "--jobs",
+        "2",
+        "--out",
+        str(tmp_path),
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["baseline_small_s3", "dapper-no-rd_small_s3"]
+    assert all(r["queries"] == 10 for r in json.loads(proc.stdout))
+
+
+def test_run_errors_are_clear(tmp_path):
+    for args, message in (
+        (("--method", "ppo"), "choose one of: dapper"),
+        (("--threshold", "huge"), "small, medium, large"),
+    ):
+        proc = _dapper("run", "--preset", "tiny", "--out", str(tmp_path / "x"), *args)
+        assert proc.returncode == 2 and message in proc.stderr and "Traceback" not in proc.stderr
+    proc = _dapper("report", str(tmp_path / "missing"))
+    assert proc.returncode == 2 and "does not exist" in proc.stderr

@@ -102,8 +102,7 @@ def test_another_config_in_the_same_directory_is_refused(tmp_path):
 @pytest.mark.parametrize(
     ("field", "value", "message"),
     [
-        ("method", "ppo", "choose one of: dapper, dapper-no-rd, dapper-dm, baseline, surf"),
-        ("method", "pebble", "not implemented yet"),
+        ("method", "ppo", "choose one of: dapper, dapper-no-rd, dapper-dm, baseline, surf, pebble"),
         ("task", "gallop", "choose one of: posture, trot_only, normal, crawl"),
         ("threshold", "tiny", "small, medium, large"),
         ("preset", "huge", "choose one of: tiny, fast, paper"),

@@ -35,9 +35,11 @@ from trainer.preference.reward_model import PreferencePairs, PreferenceRewardMod
 from trainer.preference.rewards import CombinedReward, DiscriminabilityReward, DistanceReward
 from trainer.preference.sampler import QuerySampler
 from trainer.rl.config import LagrangianPPOConfig, get_preset
+from trainer.rl.constraints import CONSTRAINTS
 from trainer.rl.evaluate import Rollout, generate_trajectories
 from trainer.rl.policy import Policy
 from trainer.rl.runner import train_policy
+from trainer.rl.sac import SAC_PRESETS, SACAgent
 from trainer.sim.gait import N_GAIT_ACTIONS
 
 FEATURE_ACTION = {n: k for k, n in enumerate(FEATURE_NAMES)}
@@ -306,16 +308,18 @@ class Experiment:
             diversity, kind = DistanceReward(self.task, self.archive.policy_features()), "distance"
         return CombinedReward(reward_model, diversity, self.cfg.beta, self.cfg.reward_scale), kind
 
-    def _learn_policy(self, i: int, reward_fn) -> tuple[Policy, dict]:
-        def on_ppo(j: int, total: int, _stats: dict) -> None:
+    def _learn_policy(self, i: int, reward_fn, reward_model: PreferenceRewardModel) -> tuple[Policy, dict]:
+        def on_step(j: int, total: int, _stats: dict | None = None) -> None:
             self.progress(
                 {"phase": "policy learning", "iteration": i, "step": j, "steps": total, "queries": self.total_queries}
             )
 
+        if self.method.off_policy:
+            return self._learn_off_policy(i, reward_model, on_step)
         resume = None
         if not self.method.from_scratch and i > 1:
             resume = torch.load(self.archive.root / f"it-{i - 1:04d}.state.pt", weights_only=False)
-        result = train_policy(self.ppo, reward_fn, self._seed("train", i), on_ppo, resume=resume)
+        result = train_policy(self.ppo, reward_fn, self._seed("train", i), on_step, resume=resume)
         if not self.method.from_scratch:
             torch.save(result.state, self.archive.root / f"it-{i:04d}.state.pt")
             stale = self.archive.root / f"it-{i - 2:04d}.state.pt"
@@ -326,6 +330,28 @@ class Experiment:
             "episode_costs": last["episode_costs"],
             "lambdas": last["lambdas"],
         }
+
+    def _learn_off_policy(self, i: int, reward_model: PreferenceRewardModel, on_step) -> tuple[Policy, dict]:
+        """PEBBLE: iteration 1 is the unsupervised pre-training, whose policy gives the first queries; every
+        later iteration relabels the buffer with the new R_H and goes on learning with SAC."""
+        agent = SACAgent(self.ppo, SAC_PRESETS[self.cfg.preset], self._seed("sac", i))
+        try:
+            if i == 1:
+                agent.pretrain(on_step)
+            else:
+                state = torch.load(self.archive.root / f"it-{i - 1:04d}.state.pt", weights_only=False)
+                agent.load_state_dict(state)
+                agent.relabel_and_train(reward_model.step_reward, self.cfg.reward_scale, on_step)
+            torch.save(agent.state_dict(), self.archive.root / f"it-{i:04d}.state.pt")
+            (self.archive.root / f"it-{i - 2:04d}.state.pt").unlink(missing_ok=True)
+            lambdas = agent.multipliers.values.round(4).tolist()
+            info = {
+                "env_steps": agent.batch_steps * agent.env.num_envs,
+                "lambdas": dict(zip([c.name for c in CONSTRAINTS], lambdas, strict=True)),
+            }
+            return agent.policy(), info
+        finally:
+            agent.close()
 
     def _evaluate(self, i: int, policy: Policy) -> tuple[Rollout, Rollout, np.ndarray]:
         """(evaluation rollout, query bank, f(pi)). The baseline's bank is its stochastic policy's episodes, as
@@ -382,7 +408,7 @@ class Experiment:
         t0 = time.perf_counter()
         reward_model, discriminator, _ = self.reward_models(i - 1)
         reward_fn, diversity_kind = self._reward(i, reward_model, discriminator)
-        policy, train_info = self._learn_policy(i, reward_fn)
+        policy, train_info = self._learn_policy(i, reward_fn, reward_model)
         evaluation, bank, f_pi = self._evaluate(i, policy)
         current = f"it-{i:04d}"
         error = float(d_pref(f_pi, self.task))

@@ -19,6 +19,8 @@ class Method:
     """SURF: confident predictions on unlabelled pairs become labels."""
     crop: bool = False
     """SURF: temporal cropping of both sides of every training pair."""
+    off_policy: bool = False
+    """PEBBLE: state-entropy pre-training, then SAC on a replay buffer relabelled after each reward update."""
     description: str = ""
 
 
@@ -38,16 +40,20 @@ METHODS: dict[str, Method] = {
             crop=True,
             description="SURF: baseline + pseudo-labels (tau 0.95) + temporal cropping",
         ),
+        Method(
+            "pebble",
+            False,
+            False,
+            None,
+            off_policy=True,
+            description="PEBBLE: state-entropy pre-training, SAC, buffer relabelled after each reward update",
+        ),
     )
 }
-
-NOT_YET = {"pebble": "PEBBLE (state-entropy pre-training + SAC + relabelling) is not implemented yet"}
 
 
 def get_method(name: str) -> Method:
     key = name.strip().lower()
     if key in METHODS:
         return METHODS[key]
-    if key in NOT_YET:
-        raise ValueError(f"{NOT_YET[key]}; choose one of: {', '.join(METHODS)}")
     raise ValueError(f"unknown method {name!r}; choose one of: {', '.join(METHODS)}")
