@@ -1,0 +1,232 @@
+"""The database on real SQLite files migrated by Alembic: leases, labels, undo, concurrency, the DB annotator."""
+
+from __future__ import annotations
+
+import sqlite3
+import threading
+from datetime import timedelta
+
+import numpy as np
+import pytest
+from sqlalchemy import func, select
+
+from trainer.annotators.base import Query
+from trainer.store import Database, Experiment, Label, QueryRecord
+from trainer.store.annotator import DatabaseAnnotator
+from trainer.store.labels import StoreError, lease_next_query, submit_label, undo_label
+from trainer.store.models import canonical_label, utcnow
+
+T = 16
+
+
+@pytest.fixture
+def db(tmp_path):
+    database = Database(f"sqlite:///{tmp_path / 'dapper.db'}")
+    yield database
+    database.dispose()
+
+
+def new_experiment(db: Database) -> int:
+    with db.session() as s:
+        e = Experiment(
+            task="posture",
+            method="dapper",
+            annotator="human",
+            threshold=0.3,
+            preset="tiny",
+            seed=0,
+            max_queries=20,
+            config={},
+        )
+        s.add(e)
+        s.flush()
+        return e.id
+
+
+def queries(n: int, start: int = 0) -> list[Query]:
+    f = np.tile([45.0, 0.0, 0.4, 50.0, 50.0, 0.0], (T, 1))
+    return [Query(start + k, 1, f"seed-{k:02d}", 0, "it-0001", k, f, f + 1.0) for k in range(n)]
+
+
+def test_migrations_build_the_schema_on_a_real_file(db, tmp_path):
+    con = sqlite3.connect(tmp_path / "dapper.db")
+    tables = {r[0] for r in con.execute("select name from sqlite_master where type='table'")}
+    assert {"experiments", "iterations", "policies", "clips", "queries", "labels", "annotators"} <= tables
+    assert con.execute("select version_num from alembic_version").fetchone() == ("0001",)
+    assert con.execute("pragma journal_mode").fetchone() == ("wal",)
+    Database(db.url).dispose()  # migrating again is a no-op
+
+
+@pytest.mark.parametrize(
+    ("choice", "left_is_x", "y"),
+    [
+        ("left", True, 1.0),
+        ("left", False, 0.0),
+        ("right", True, 0.0),
+        ("right", False, 1.0),
+        ("cant_decide", True, 0.5),
+    ],
+)
+def test_canonical_label(choice, left_is_x, y):
+    assert canonical_label(choice, left_is_x) == y
+
+
+def test_lease_label_and_errors(db):
+    exp = new_experiment(db)
+    DatabaseAnnotator(db, exp, seed=0).request(queries(3))
+    with db.session() as s:
+        first = lease_next_query(s, exp, "ann", 60).id
+        assert lease_next_query(s, exp, "ann", 60).id == first  # a reload gets the same query
+        second = lease_next_query(s, exp, "bob", 60).id
+        assert second != first
+    with db.session() as s:
+        left_is_x = s.get(QueryRecord, first).left_is_x
+        result = submit_label(s, first, "ann", "left")
+        assert result.created and result.label.y == (1.0 if left_is_x else 0.0)
+        assert result.label.response_ms is not None and result.label.response_ms >= 0
+    with db.session() as s:
+        assert not submit_label(s, first, "ann", "left").created  # idempotent repeat
+    for qid, who, choice, status in (
+        (first, "ann", "right", 409),
+        (second, "ann", "left", 409),
+        (999, "ann", "left", 404),
+        (second, "bob", "up", 422),
+    ):
+        with pytest.raises(StoreError) as err, db.session() as s:
+            submit_label(s, qid, who, choice)
+        assert err.value.status == status
+
+
+def test_an_expired_lease_frees_the_query(db):
+    exp = new_experiment(db)
+    DatabaseAnnotator(db, exp, seed=0).request(queries(1))
+    with db.session() as s:
+        qid = lease_next_query(s, exp, "ann", 60, now=utcnow() - timedelta(seconds=120)).id
+    with db.session() as s:
+        assert lease_next_query(s, exp, "bob", 60).id == qid
+    with pytest.raises(StoreError), db.session() as s:
+        submit_label(s, qid, "ann", "left")
+
+
+def test_concurrent_annotators_never_share_a_query_and_lose_no_label(tmp_path):
+    url = f"sqlite:///{tmp_path / 'dapper.db'}"
+    first = Database(url)
+    exp = new_experiment(first)
+    DatabaseAnnotator(first, exp, seed=0).request(queries(60))
+    conflicts: list[str] = []
+    answered: list[int] = []
+
+    def annotator(name: str) -> None:
+        db = Database(url, apply_migrations=False)  # its own engine, like another server process
+        while True:
+            with db.session() as s:
+                q = lease_next_query(s, exp, name, 60)
+                qid = q.id if q else None
+            if qid is None:
+                break
+            try:
+                with db.session() as s:
+                    submit_label(s, qid, name, "left")
+                answered.append(qid)
+            except StoreError as err:
+                conflicts.append(err.message)
+        db.dispose()
+
+    threads = [threading.Thread(target=annotator, args=(f"a{k}",)) for k in range(8)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert conflicts == []
+    assert sorted(answered) == sorted(set(answered)) and len(answered) == 60
+    with first.session() as s:
+        assert s.scalar(select(func.count()).select_from(Label)) == 60
+    first.dispose()
+
+
+def test_collect_waits_for_the_whole_batch_then_closes_it(db):
+    exp = new_experiment(db)
+    ann = DatabaseAnnotator(db, exp, seed=0, undo_grace_s=0.0)
+    ann.request(queries(2, start=10))
+    ids = []
+    for _ in range(2):
+        with db.session() as s:
+            q = lease_next_query(s, exp, "ann", 60)
+            ids.append(q.id)
+            submit_label(s, q.id, "ann", "cant_decide")
+        if len(ids) == 1:
+            assert ann.collect() == {}  # half a batch is not a batch
+    with db.session() as s:  # undo while the batch is open, answer again
+        undo_label(s, ids[1], "ann")
+        assert s.get(QueryRecord, ids[1]).status == "leased"
+    assert ann.collect() == {}
+    with db.session() as s:
+        submit_label(s, ids[1], "ann", "left")
+        left_is_x = s.get(QueryRecord, ids[1]).left_is_x
+    assert ann.collect() == {10: 0.5, 11: 1.0 if left_is_x else 0.0}
+    with pytest.raises(StoreError) as err, db.session() as s:
+        undo_label(s, ids[1], "ann")
+    assert err.value.status == 409
+
+
+def test_undo_only_ones_own_answer(db):
+    exp = new_experiment(db)
+    DatabaseAnnotator(db, exp, seed=0).request(queries(1))
+    with db.session() as s:
+        qid = lease_next_query(s, exp, "ann", 60).id
+        submit_label(s, qid, "ann", "right")
+    with pytest.raises(StoreError) as err, db.session() as s:
+        undo_label(s, qid, "bob")
+    assert err.value.status == 403
+
+
+def test_the_loop_runs_on_answers_that_arrive_through_the_database(db, tmp_path):
+    """A tiny DAPPER run whose annotator is a thread answering through the database, as a human would."""
+    from trainer.features import d_pref, get_task
+    from trainer.loop import Experiment, ExperimentConfig
+
+    exp = new_experiment(db)
+    task = get_task("posture")
+    stop = threading.Event()
+    answered: list[float] = []
+
+    def human() -> None:
+        while not stop.is_set():
+            with db.session() as s:
+                q = lease_next_query(s, exp, "sim", 60)
+                if q is None:
+                    stop.wait(0.1)
+                    continue
+                e = {
+                    side: float(d_pref(np.array([f[n] for n in f], dtype=float), task))
+                    for side, f in (("x", q.features_x), ("i", q.features_i))
+                }
+                better_x = e["x"] < e["i"]
+                choice = (
+                    "cant_decide" if abs(e["x"] - e["i"]) <= 0.3 else ("left" if better_x == q.left_is_x else "right")
+                )
+                answered.append(submit_label(s, q.id, "sim", choice).label.y)
+            stop.wait(0.01)
+
+    thread = threading.Thread(target=human)
+    thread.start()
+    try:
+        cfg = ExperimentConfig(
+            method="dapper",
+            preset="tiny",
+            max_queries=8,
+            queries_per_iteration=4,
+            seed_policies=4,
+            nthread=2,
+            annotator="human",
+            poll_interval=0.05,
+        )
+        run = Experiment(cfg, tmp_path / "run", annotator=DatabaseAnnotator(db, exp, seed=1, undo_grace_s=0.0))
+        summary = run.run()
+    finally:
+        stop.set()
+        thread.join()
+    assert summary["iterations"] == 2 and summary["queries"] == 8
+    assert sorted(q["y"] for q in run.queries) == sorted(answered)
+    with db.session() as s:
+        assert s.scalar(select(func.count()).select_from(QueryRecord).where(QueryRecord.closed)) == 8

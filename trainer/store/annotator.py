@@ -1,0 +1,104 @@
+"""The human annotator as the loop sees it: queries go into the database, answers come back from it."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from datetime import timedelta
+
+import numpy as np
+from sqlalchemy import select
+
+from trainer.annotators.base import Query
+from trainer.features.extractor import policy_features
+from trainer.features.tasks import FEATURE_NAMES
+from trainer.store.db import Database
+from trainer.store.models import Label, PolicyRecord, QueryRecord, utcnow
+
+
+def named_features(features: np.ndarray) -> dict[str, float | None]:
+    f = policy_features(features)
+    return {n: (None if np.isnan(v) else round(float(v), 4)) for n, v in zip(FEATURE_NAMES, f, strict=True)}
+
+
+class DatabaseAnnotator:
+    """``Annotator`` whose answers arrive through the database.
+
+    ``request`` stores each query with a random side mapping (x on the left or the right); ``collect`` hands
+    the loop a batch only when every query of it is answered and the newest answer is ``undo_grace_s`` old, and
+    closes the batch in the same transaction, so an annotator can still undo their last answer for a moment and
+    an undo never races the worker.
+    """
+
+    def __init__(self, db: Database, experiment_id: int, seed: int, undo_grace_s: float = 5.0) -> None:
+        self.db = db
+        self.experiment_id = experiment_id
+        self.rng = np.random.default_rng(seed)
+        self.undo_grace_s = undo_grace_s
+        self._outstanding: list[int] = []
+
+    def _policy_id(self, session, key: str, iteration: int) -> int:
+        row = session.scalar(
+            select(PolicyRecord).where(PolicyRecord.experiment_id == self.experiment_id, PolicyRecord.key == key)
+        )
+        if row is None:
+            kind = "seed" if key.startswith("seed-") else "learned"
+            row = PolicyRecord(
+                experiment_id=self.experiment_id,
+                key=key,
+                kind=kind,
+                iteration=iteration,
+                checkpoint=f"experiments/{self.experiment_id}/policies/{key}.pt",
+                features={},
+            )
+            session.add(row)
+            session.flush()
+        return row.id
+
+    def request(self, queries: Sequence[Query]) -> None:
+        with self.db.session() as s:
+            for q in queries:
+                existing = s.scalar(
+                    select(QueryRecord).where(
+                        QueryRecord.experiment_id == self.experiment_id, QueryRecord.loop_query_id == q.query_id
+                    )
+                )
+                if existing is None:  # a resumed worker asks again for queries it stored before the crash
+                    s.add(
+                        QueryRecord(
+                            experiment_id=self.experiment_id,
+                            iteration=q.iteration,
+                            loop_query_id=q.query_id,
+                            policy_x_id=self._policy_id(s, q.policy_x, q.iteration),
+                            episode_x=q.episode_x,
+                            policy_i_id=self._policy_id(s, q.policy_i, q.iteration),
+                            episode_i=q.episode_i,
+                            left_is_x=bool(self.rng.random() < 0.5),
+                            features_x=named_features(q.features_x),
+                            features_i=named_features(q.features_i),
+                        )
+                    )
+        self._outstanding = [q.query_id for q in queries]
+
+    def collect(self) -> dict[int, float]:
+        if not self._outstanding:
+            return {}
+        with self.db.session() as s:
+            rows = s.execute(
+                select(QueryRecord, Label)
+                .join(Label, Label.query_id == QueryRecord.id, isouter=True)
+                .where(
+                    QueryRecord.experiment_id == self.experiment_id, QueryRecord.loop_query_id.in_(self._outstanding)
+                )
+            ).all()
+            if len(rows) < len(self._outstanding) or any(label is None for _, label in rows):
+                return {}
+            newest = max(label.created_at for _, label in rows)
+            if newest.tzinfo is None:
+                newest = newest.replace(tzinfo=utcnow().tzinfo)
+            if utcnow() - newest < timedelta(seconds=self.undo_grace_s):
+                return {}
+            for query, _ in rows:
+                query.closed = True
+            answers = {query.loop_query_id: label.y for query, label in rows}
+        self._outstanding = []
+        return answers

@@ -1,0 +1,139 @@
+"""Leasing queries to annotators and storing their answers: the two writes every annotator makes.
+
+Both run inside one BEGIN IMMEDIATE transaction (``Database.session``), so concurrent annotators, server
+processes and the worker see each other's leases and labels: a query is never served to two annotators at once,
+and a label is either stored whole or not at all.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from datetime import datetime, timedelta
+
+from sqlalchemy import or_, select
+from sqlalchemy.orm import Session
+
+from trainer.store.models import CHOICES, Annotator, Label, QueryRecord, canonical_label, utcnow
+
+
+class StoreError(Exception):
+    """A request that cannot be honoured; ``status`` is the HTTP status the API answers with."""
+
+    def __init__(self, status: int, message: str) -> None:
+        super().__init__(message)
+        self.status = status
+        self.message = message
+
+
+def _aware(t: datetime | None) -> datetime | None:
+    """SQLite hands datetimes back without their zone; every stored time is UTC."""
+    return t if t is None or t.tzinfo else t.replace(tzinfo=utcnow().tzinfo)
+
+
+def get_annotator(session: Session, name: str) -> Annotator:
+    name = name.strip()
+    if not name or len(name) > 100:
+        raise StoreError(422, "annotator name must be 1 to 100 characters")
+    annotator = session.scalar(select(Annotator).where(Annotator.name == name))
+    if annotator is None:
+        annotator = Annotator(name=name)
+        session.add(annotator)
+        session.flush()
+    return annotator
+
+
+def lease_next_query(
+    session: Session, experiment_id: int, annotator_name: str, lease_seconds: float, now: datetime | None = None
+) -> QueryRecord | None:
+    """The query this annotator should answer now: the one already leased to them (a reloaded page gets the
+    same query), else the oldest pending one or one whose lease expired. None when nothing is waiting."""
+    now = now or utcnow()
+    annotator = get_annotator(session, annotator_name)
+    mine = session.scalar(
+        select(QueryRecord)
+        .where(
+            QueryRecord.experiment_id == experiment_id,
+            QueryRecord.status == "leased",
+            QueryRecord.leased_to == annotator.id,
+        )
+        .order_by(QueryRecord.id)
+    )
+    if mine is not None and _aware(mine.lease_expires_at) > now:
+        mine.lease_expires_at = now + timedelta(seconds=lease_seconds)
+        return mine
+    free = session.scalar(
+        select(QueryRecord)
+        .where(
+            QueryRecord.experiment_id == experiment_id,
+            or_(
+                QueryRecord.status == "pending",
+                (QueryRecord.status == "leased") & (QueryRecord.lease_expires_at <= now),
+            ),
+        )
+        .order_by(QueryRecord.id)
+        .limit(1)
+        .with_for_update(skip_locked=True)
+    )
+    if free is None:
+        return None
+    free.status, free.leased_to, free.leased_at = "leased", annotator.id, now
+    free.lease_expires_at = now + timedelta(seconds=lease_seconds)
+    return free
+
+
+@dataclass
+class LabelResult:
+    label: Label
+    created: bool
+    """False when the same answer had been stored before (an idempotent repeat)."""
+
+
+def submit_label(
+    session: Session, query_id: int, annotator_name: str, choice: str, now: datetime | None = None
+) -> LabelResult:
+    now = now or utcnow()
+    if choice not in CHOICES:
+        raise StoreError(422, f"choice must be one of: {', '.join(CHOICES)}; got {choice!r}")
+    query = session.get(QueryRecord, query_id)
+    if query is None:
+        raise StoreError(404, f"no query {query_id}")
+    annotator = get_annotator(session, annotator_name)
+    if query.label is not None:
+        if query.label.annotator_id == annotator.id and query.label.choice == choice:
+            return LabelResult(query.label, created=False)
+        raise StoreError(409, f"query {query_id} already has a different answer")
+    if query.status != "leased" or query.leased_to != annotator.id:
+        raise StoreError(409, f"query {query_id} is not leased to {annotator.name!r}; ask for the next query first")
+    leased_at = _aware(query.leased_at)
+    label = Label(
+        query_id=query.id,
+        annotator_id=annotator.id,
+        choice=choice,
+        y=canonical_label(choice, query.left_is_x),
+        left_is_x=query.left_is_x,
+        response_ms=int((now - leased_at).total_seconds() * 1000) if leased_at else None,
+        created_at=now,
+    )
+    session.add(label)
+    query.status, query.lease_expires_at = "labelled", None
+    session.flush()
+    return LabelResult(label, created=True)
+
+
+def undo_label(session: Session, query_id: int, annotator_name: str, lease_seconds: float = 300.0) -> QueryRecord:
+    """Delete one's own label while its batch is still open (the worker has not taken it); the query goes back
+    to being leased to them."""
+    query = session.get(QueryRecord, query_id)
+    if query is None or query.label is None:
+        raise StoreError(404, f"query {query_id} has no answer to undo")
+    annotator = get_annotator(session, annotator_name)
+    if query.label.annotator_id != annotator.id:
+        raise StoreError(403, f"query {query_id} was answered by someone else")
+    if query.closed:
+        raise StoreError(409, f"the batch of query {query_id} is closed: its labels are in use")
+    session.delete(query.label)
+    query.label = None
+    now = utcnow()
+    query.status, query.leased_to, query.leased_at = "leased", annotator.id, now
+    query.lease_expires_at = now + timedelta(seconds=lease_seconds)
+    return query

@@ -1,0 +1,165 @@
+"""The database schema (SQLAlchemy 2 typed models). Worker and server meet here and in the media folder.
+
+Structured values that are read whole and never queried by field (configs, metrics, features) are JSON
+columns; everything the API filters or joins on is a real column.
+"""
+
+from __future__ import annotations
+
+from datetime import UTC, datetime
+
+from sqlalchemy import JSON, Boolean, DateTime, Float, ForeignKey, Integer, String, UniqueConstraint
+from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
+
+
+def utcnow() -> datetime:
+    return datetime.now(UTC)
+
+
+class Base(DeclarativeBase):
+    pass
+
+
+EXPERIMENT_STATUSES = ("created", "running", "paused", "stopped", "finished", "failed")
+QUERY_STATUSES = ("pending", "leased", "labelled")
+CHOICES = ("left", "right", "cant_decide")
+
+
+class Experiment(Base):
+    __tablename__ = "experiments"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    name: Mapped[str] = mapped_column(String(200), default="")
+    task: Mapped[str] = mapped_column(String(40))
+    method: Mapped[str] = mapped_column(String(40))
+    annotator: Mapped[str] = mapped_column(String(40))
+    """human, simulated, noisy or overconfident."""
+    threshold: Mapped[float] = mapped_column(Float)
+    preset: Mapped[str] = mapped_column(String(40))
+    seed: Mapped[int] = mapped_column(Integer)
+    max_queries: Mapped[int] = mapped_column(Integer)
+    config: Mapped[dict] = mapped_column(JSON)
+    """The full ``ExperimentConfig`` the worker runs."""
+    access_code: Mapped[str | None] = mapped_column(String(100), nullable=True)
+    status: Mapped[str] = mapped_column(String(20), default="created", index=True)
+    phase: Mapped[str] = mapped_column(String(40), default="")
+    progress: Mapped[float] = mapped_column(Float, default=0.0)
+    """Share of the current phase done, 0..1."""
+    eta_s: Mapped[float | None] = mapped_column(Float, nullable=True)
+    iteration: Mapped[int] = mapped_column(Integer, default=0)
+    message: Mapped[str | None] = mapped_column(String(2000), nullable=True)
+    worker: Mapped[str | None] = mapped_column(String(200), nullable=True)
+    """Id of the worker process that holds the experiment; None when no worker does."""
+    heartbeat_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    updated_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow, onupdate=utcnow)
+
+    iterations: Mapped[list[Iteration]] = relationship(back_populates="experiment", order_by="Iteration.index")
+
+
+class Iteration(Base):
+    __tablename__ = "iterations"
+    __table_args__ = (UniqueConstraint("experiment_id", "index"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    experiment_id: Mapped[int] = mapped_column(ForeignKey("experiments.id", ondelete="CASCADE"), index=True)
+    index: Mapped[int] = mapped_column(Integer)
+    metrics: Mapped[dict] = mapped_column(JSON)
+    """The iteration's line of ``iterations.jsonl``."""
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+    experiment: Mapped[Experiment] = relationship(back_populates="iterations")
+
+
+class PolicyRecord(Base):
+    __tablename__ = "policies"
+    __table_args__ = (UniqueConstraint("experiment_id", "key"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    experiment_id: Mapped[int] = mapped_column(ForeignKey("experiments.id", ondelete="CASCADE"), index=True)
+    key: Mapped[str] = mapped_column(String(40))
+    """The archive's policy id: ``it-0003``, ``seed-07``, ``reference``."""
+    kind: Mapped[str] = mapped_column(String(20))
+    iteration: Mapped[int] = mapped_column(Integer)
+    checkpoint: Mapped[str] = mapped_column(String(500))
+    """Path relative to the media folder."""
+    features: Mapped[dict] = mapped_column(JSON)
+    d_pref: Mapped[float | None] = mapped_column(Float, nullable=True)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+
+class Clip(Base):
+    __tablename__ = "clips"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    experiment_id: Mapped[int] = mapped_column(ForeignKey("experiments.id", ondelete="CASCADE"), index=True)
+    policy_id: Mapped[int | None] = mapped_column(ForeignKey("policies.id"), nullable=True)
+    episode: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    kind: Mapped[str] = mapped_column(String(20), default="candidate")
+    """candidate, or reference (one per experiment)."""
+    path: Mapped[str] = mapped_column(String(500))
+    """Relative to the media folder."""
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+
+class Annotator(Base):
+    __tablename__ = "annotators"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    name: Mapped[str] = mapped_column(String(100), unique=True)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+
+class QueryRecord(Base):
+    __tablename__ = "queries"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    experiment_id: Mapped[int] = mapped_column(ForeignKey("experiments.id", ondelete="CASCADE"), index=True)
+    iteration: Mapped[int] = mapped_column(Integer, index=True)
+    loop_query_id: Mapped[int] = mapped_column(Integer)
+    """The loop's ``Query.query_id`` (its position in ``queries.jsonl``)."""
+    policy_x_id: Mapped[int] = mapped_column(ForeignKey("policies.id"))
+    episode_x: Mapped[int] = mapped_column(Integer)
+    policy_i_id: Mapped[int] = mapped_column(ForeignKey("policies.id"))
+    episode_i: Mapped[int] = mapped_column(Integer)
+    clip_x_id: Mapped[int | None] = mapped_column(ForeignKey("clips.id"), nullable=True)
+    clip_i_id: Mapped[int | None] = mapped_column(ForeignKey("clips.id"), nullable=True)
+    left_is_x: Mapped[bool] = mapped_column(Boolean)
+    """Which side the annotator sees x on, drawn once per query."""
+    features_x: Mapped[dict] = mapped_column(JSON)
+    features_i: Mapped[dict] = mapped_column(JSON)
+    status: Mapped[str] = mapped_column(String(20), default="pending", index=True)
+    closed: Mapped[bool] = mapped_column(Boolean, default=False)
+    """Set when the worker has taken the batch's labels; from then on they cannot be undone."""
+    leased_to: Mapped[int | None] = mapped_column(ForeignKey("annotators.id"), nullable=True)
+    lease_expires_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    leased_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+    label: Mapped[Label | None] = relationship(back_populates="query", uselist=False)
+
+
+class Label(Base):
+    __tablename__ = "labels"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    query_id: Mapped[int] = mapped_column(ForeignKey("queries.id", ondelete="CASCADE"), unique=True)
+    annotator_id: Mapped[int] = mapped_column(ForeignKey("annotators.id"))
+    choice: Mapped[str] = mapped_column(String(20))
+    """What was pressed: left, right or cant_decide."""
+    y: Mapped[float] = mapped_column(Float)
+    """Canonical label: P(pi_x preferred over pi_i), from the choice and the query's side mapping."""
+    left_is_x: Mapped[bool] = mapped_column(Boolean)
+    response_ms: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    """From the lease (the clips being served) to the answer."""
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+    query: Mapped[QueryRecord] = relationship(back_populates="label")
+
+
+def canonical_label(choice: str, left_is_x: bool) -> float:
+    """y = P(x preferred over i) from the side the annotator picked."""
+    if choice == "cant_decide":
+        return 0.5
+    picked_left = choice == "left"
+    return 1.0 if picked_left == left_is_x else 0.0
