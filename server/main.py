@@ -1,0 +1,62 @@
+"""The FastAPI application: REST under /api/v1 (OpenAPI at /docs), media, JSON errors for everything."""
+
+from __future__ import annotations
+
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI, HTTPException, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+
+from server.auth import ensure_token
+from server.routers import annotate, experiments, media
+from trainer.store.db import Database
+from trainer.store.settings import Settings
+
+
+def _validation_message(err: RequestValidationError) -> str:
+    parts = []
+    for e in err.errors():
+        where = ".".join(str(p) for p in e.get("loc", ()) if p != "body")
+        parts.append(f"{where}: {e.get('msg')}" if where else str(e.get("msg")))
+    return "; ".join(parts)
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    settings = settings or Settings()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI):
+        app.state.db = Database(settings.url)
+        yield
+        app.state.db.dispose()
+
+    app = FastAPI(
+        title="dapper",
+        version="0.1",
+        lifespan=lifespan,
+        description="DAPPER preference-based RL: experiments, queries and labels.",
+    )
+    app.state.settings = settings
+    app.state.token, _ = ensure_token(settings)
+
+    @app.exception_handler(RequestValidationError)
+    async def _invalid(_request: Request, err: RequestValidationError) -> JSONResponse:
+        return JSONResponse({"detail": _validation_message(err)}, status_code=422)
+
+    @app.exception_handler(HTTPException)
+    async def _http(_request: Request, err: HTTPException) -> JSONResponse:
+        return JSONResponse({"detail": err.detail}, status_code=err.status_code, headers=err.headers)
+
+    @app.exception_handler(Exception)
+    async def _unexpected(_request: Request, err: Exception) -> JSONResponse:
+        return JSONResponse({"detail": f"internal error: {type(err).__name__}"}, status_code=500)
+
+    @app.get("/api/v1/health", tags=["health"])
+    def health() -> dict:
+        return {"status": "ok"}
+
+    app.include_router(experiments.router)
+    app.include_router(annotate.router)
+    app.include_router(media.router)
+    return app

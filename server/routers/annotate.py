@@ -1,0 +1,125 @@
+"""Annotator endpoints: the next query (leased), an answer, undo. They need a name, and the experiment's access
+code when it has one; never the researcher's token."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, HTTPException, Query, Response
+from sqlalchemy import func, select
+
+from server.deps import SessionDep, SettingsDep, get_experiment
+from server.schemas import LabelIn, LabelOut, NextQuery
+from trainer.store.labels import StoreError, lease_next_query, submit_label, undo_label
+from trainer.store.models import Clip, Experiment, Label, QueryRecord
+
+router = APIRouter(prefix="/api/v1", tags=["annotation"])
+
+UNAVAILABLE = {
+    "created": "the experiment has not started yet",
+    "paused": "the experiment is paused",
+    "stopped": "the experiment was stopped",
+    "finished": "the experiment is finished: thank you",
+    "failed": "the experiment stopped with an error",
+}
+
+
+def open_experiment(session, experiment_id: int, code: str | None) -> Experiment:
+    experiment = get_experiment(session, experiment_id)
+    if experiment.access_code and code != experiment.access_code:
+        raise HTTPException(403, "this experiment needs its access code")
+    if experiment.status != "running":
+        raise HTTPException(409, UNAVAILABLE[experiment.status])
+    return experiment
+
+
+def _clip_url(session, clip_id: int | None) -> str | None:
+    clip = session.get(Clip, clip_id) if clip_id else None
+    return f"/media/{clip.path}" if clip else None
+
+
+def reference_url(session, experiment_id: int) -> str | None:
+    clip = session.scalar(select(Clip).where(Clip.experiment_id == experiment_id, Clip.kind == "reference"))
+    return f"/media/{clip.path}" if clip else None
+
+
+@router.get(
+    "/experiments/{experiment_id}/queries/next",
+    response_model=NextQuery,
+    responses={204: {"description": "nothing is waiting for an answer now"}},
+)
+def next_query(
+    experiment_id: int,
+    session: SessionDep,
+    settings: SettingsDep,
+    annotator: str = Query(min_length=1, max_length=100),
+    code: str | None = None,
+):
+    experiment = open_experiment(session, experiment_id, code)
+    try:
+        query = lease_next_query(session, experiment_id, annotator, settings.lease_seconds)
+    except StoreError as err:
+        raise HTTPException(err.status, err.message) from None
+    if query is None:
+        return Response(status_code=204)
+    in_batch = select(func.count(QueryRecord.id)).where(
+        QueryRecord.experiment_id == experiment_id, QueryRecord.iteration == query.iteration
+    )
+    x_url, i_url = _clip_url(session, query.clip_x_id), _clip_url(session, query.clip_i_id)
+    answered = select(func.count(Label.id)).join(QueryRecord, QueryRecord.id == Label.query_id)
+    return NextQuery(
+        query_id=query.id,
+        iteration=query.iteration,
+        left_url=x_url if query.left_is_x else i_url,
+        right_url=i_url if query.left_is_x else x_url,
+        reference_url=reference_url(session, experiment_id),
+        batch_answered=session.scalar(
+            answered.where(QueryRecord.experiment_id == experiment_id, QueryRecord.iteration == query.iteration)
+        ),
+        batch_total=session.scalar(in_batch),
+        answered_total=session.scalar(answered.where(QueryRecord.experiment_id == experiment_id)),
+        max_queries=experiment.max_queries,
+        lease_expires_at=query.lease_expires_at,
+    )
+
+
+def _query_experiment(session, query_id: int, code: str | None) -> QueryRecord:
+    query = session.get(QueryRecord, query_id)
+    if query is None:
+        raise HTTPException(404, f"no query {query_id}")
+    open_experiment(session, query.experiment_id, code)
+    return query
+
+
+@router.post("/queries/{query_id}/label", response_model=LabelOut, status_code=201)
+def label(query_id: int, body: LabelIn, session: SessionDep, response: Response) -> LabelOut:
+    _query_experiment(session, query_id, body.code)
+    try:
+        result = submit_label(session, query_id, body.annotator, body.choice)
+    except StoreError as err:
+        raise HTTPException(err.status, err.message) from None
+    if not result.created:
+        response.status_code = 200
+    lab = result.label
+    return LabelOut(
+        query_id=query_id,
+        choice=lab.choice,
+        y=lab.y,
+        left_is_x=lab.left_is_x,
+        response_ms=lab.response_ms,
+        created=result.created,
+    )
+
+
+@router.delete("/queries/{query_id}/label")
+def undo(
+    query_id: int,
+    session: SessionDep,
+    settings: SettingsDep,
+    annotator: str = Query(min_length=1, max_length=100),
+    code: str | None = None,
+) -> dict:
+    _query_experiment(session, query_id, code)
+    try:
+        undo_label(session, query_id, annotator, settings.lease_seconds)
+    except StoreError as err:
+        raise HTTPException(err.status, err.message) from None
+    return {"query_id": query_id, "undone": True}

@@ -1,0 +1,227 @@
+"""Researcher endpoints: experiments, their iterations, policies, queries, export and progress."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+from collections.abc import Iterator
+from dataclasses import replace
+
+from fastapi import APIRouter, HTTPException, Query, Request
+from fastapi.responses import FileResponse, StreamingResponse
+from sqlalchemy import case, func, select
+
+from server.deps import DatabaseDep, Researcher, SessionDep, SettingsDep, get_experiment
+from server.schemas import ExperimentAction, ExperimentCreate, ExperimentOut, PolicyOut, QueryOut
+from trainer.loop.experiment import ExperimentConfig
+from trainer.store.models import QUERY_STATUSES, Annotator, Experiment, Label, PolicyRecord, QueryRecord
+
+router = APIRouter(prefix="/api/v1/experiments", tags=["experiments"], dependencies=[Researcher])
+
+TRANSITIONS: dict[str, tuple[tuple[str, ...], str]] = {
+    "start": (("created",), "running"),
+    "pause": (("running",), "paused"),
+    "resume": (("paused",), "running"),
+    "stop": (("created", "running", "paused"), "stopped"),
+}
+
+
+def metrics(session, experiment: Experiment) -> dict:
+    count, decided = session.execute(
+        select(func.count(Label.id), func.sum(case((Label.y != 0.5, 1), else_=0)))
+        .join(QueryRecord, QueryRecord.id == Label.query_id)
+        .where(QueryRecord.experiment_id == experiment.id)
+    ).one()
+    last = experiment.iterations[-1].metrics if experiment.iterations else {}
+    return {
+        "labels": count,
+        "discriminable_rate": decided / count if count else None,
+        "pending": session.scalar(
+            select(func.count(QueryRecord.id)).where(
+                QueryRecord.experiment_id == experiment.id, QueryRecord.status != "labelled"
+            )
+        ),
+        "d_pref": last.get("d_pref"),
+        "min_d_pref": last.get("min_d_pref"),
+        "iterations": len(experiment.iterations),
+    }
+
+
+def _out(session, experiment: Experiment) -> ExperimentOut:
+    out = ExperimentOut.model_validate(experiment)
+    out.metrics = metrics(session, experiment)
+    return out
+
+
+@router.post("", status_code=201, response_model=ExperimentOut)
+def create_experiment(body: ExperimentCreate, session: SessionDep) -> ExperimentOut:
+    try:
+        cfg = ExperimentConfig(
+            method=body.method,
+            task=body.task,
+            annotator=body.annotator,
+            threshold=body.threshold,
+            preset=body.preset,
+            seed=body.seed,
+            max_queries=body.max_queries,
+            queries_per_iteration=body.queries_per_iteration,
+        ).validated()
+    except ValueError as err:
+        raise HTTPException(422, str(err)) from None
+    cfg = replace(cfg, poll_interval=1.0)
+    experiment = Experiment(
+        name=body.name,
+        task=cfg.task,
+        method=cfg.method,
+        annotator=cfg.annotator,
+        threshold=cfg.threshold,
+        preset=cfg.preset,
+        seed=cfg.seed,
+        max_queries=cfg.max_queries,
+        config=cfg.to_dict(),
+        access_code=body.access_code,
+    )
+    session.add(experiment)
+    session.flush()
+    return _out(session, experiment)
+
+
+@router.get("", response_model=list[ExperimentOut])
+def list_experiments(session: SessionDep) -> list[ExperimentOut]:
+    return [_out(session, e) for e in session.scalars(select(Experiment).order_by(Experiment.id))]
+
+
+@router.get("/{experiment_id}", response_model=ExperimentOut)
+def read_experiment(experiment_id: int, session: SessionDep) -> ExperimentOut:
+    return _out(session, get_experiment(session, experiment_id))
+
+
+@router.post("/{experiment_id}/{action}", response_model=ExperimentOut)
+def control_experiment(experiment_id: int, action: ExperimentAction, session: SessionDep) -> ExperimentOut:
+    experiment = get_experiment(session, experiment_id)
+    allowed, target = TRANSITIONS[action]
+    if experiment.status not in allowed:
+        raise HTTPException(409, f"cannot {action} an experiment that is {experiment.status}")
+    experiment.status = target
+    session.flush()
+    return _out(session, experiment)
+
+
+@router.get("/{experiment_id}/iterations")
+def list_iterations(experiment_id: int, session: SessionDep) -> list[dict]:
+    return [it.metrics for it in get_experiment(session, experiment_id).iterations]
+
+
+@router.get("/{experiment_id}/policies", response_model=list[PolicyOut])
+def list_policies(experiment_id: int, session: SessionDep) -> list[PolicyOut]:
+    get_experiment(session, experiment_id)
+    rows = session.scalars(
+        select(PolicyRecord).where(PolicyRecord.experiment_id == experiment_id).order_by(PolicyRecord.id)
+    )
+    out = []
+    for p in rows:
+        item = PolicyOut.model_validate(p)
+        item.checkpoint_url = f"/api/v1/experiments/{experiment_id}/policies/{p.id}/checkpoint"
+        out.append(item)
+    return out
+
+
+@router.get("/{experiment_id}/policies/{policy_id}/checkpoint")
+def download_checkpoint(experiment_id: int, policy_id: int, session: SessionDep, settings: SettingsDep):
+    policy = session.get(PolicyRecord, policy_id)
+    if policy is None or policy.experiment_id != experiment_id:
+        raise HTTPException(404, f"no policy {policy_id} in experiment {experiment_id}")
+    path = settings.media / policy.checkpoint
+    if not path.is_file():
+        raise HTTPException(404, f"the checkpoint of policy {policy_id} is not on disk")
+    return FileResponse(path, media_type="application/octet-stream", filename=f"{policy.key}.pt")
+
+
+def query_out(q: QueryRecord, keys: dict[int, str], names: dict[int, str]) -> QueryOut:
+    label = q.label
+    return QueryOut(
+        id=q.id,
+        iteration=q.iteration,
+        status=q.status,
+        policy_x=keys[q.policy_x_id],
+        policy_i=keys[q.policy_i_id],
+        episode_x=q.episode_x,
+        episode_i=q.episode_i,
+        left_is_x=q.left_is_x,
+        features_x=q.features_x,
+        features_i=q.features_i,
+        y=label.y if label else None,
+        choice=label.choice if label else None,
+        annotator=names.get(label.annotator_id) if label else None,
+    )
+
+
+def _queries(session, experiment_id: int, status: str | None) -> Iterator[QueryOut]:
+    keys = dict(
+        session.execute(
+            select(PolicyRecord.id, PolicyRecord.key).where(PolicyRecord.experiment_id == experiment_id)
+        ).all()
+    )
+    names = dict(session.execute(select(Annotator.id, Annotator.name)).all())
+    stmt = select(QueryRecord).where(QueryRecord.experiment_id == experiment_id).order_by(QueryRecord.id)
+    if status is not None:
+        stmt = stmt.where(QueryRecord.status == status)
+    for q in session.scalars(stmt):
+        yield query_out(q, keys, names)
+
+
+@router.get("/{experiment_id}/queries", response_model=list[QueryOut])
+def list_queries(experiment_id: int, session: SessionDep, status: str | None = Query(None)) -> list[QueryOut]:
+    get_experiment(session, experiment_id)
+    if status is not None and status not in QUERY_STATUSES:
+        raise HTTPException(422, f"status must be one of: {', '.join(QUERY_STATUSES)}; got {status!r}")
+    return list(_queries(session, experiment_id, status))
+
+
+@router.get("/{experiment_id}/export")
+def export(experiment_id: int, session: SessionDep) -> StreamingResponse:
+    """Every query with its label and both sides' features, one JSON object per line."""
+    experiment = get_experiment(session, experiment_id)
+    lines = [q.model_dump_json() + "\n" for q in _queries(session, experiment_id, None)]
+    header = json.dumps({"experiment": ExperimentOut.model_validate(experiment).model_dump(mode="json")}) + "\n"
+    return StreamingResponse(
+        iter([header, *lines]),
+        media_type="application/x-ndjson",
+        headers={"Content-Disposition": f'attachment; filename="experiment_{experiment_id}.jsonl"'},
+    )
+
+
+def progress_payload(experiment: Experiment) -> dict:
+    return {
+        "id": experiment.id,
+        "status": experiment.status,
+        "phase": experiment.phase,
+        "progress": experiment.progress,
+        "eta_s": experiment.eta_s,
+        "iteration": experiment.iteration,
+        "message": experiment.message,
+    }
+
+
+@router.get("/{experiment_id}/progress")
+def progress(experiment_id: int, session: SessionDep) -> dict:
+    return progress_payload(get_experiment(session, experiment_id))
+
+
+@router.get("/{experiment_id}/events")
+async def events(experiment_id: int, request: Request, db: DatabaseDep) -> StreamingResponse:
+    """Server-sent events: the progress object whenever it changes (checked every second)."""
+    with db.session() as s:
+        get_experiment(s, experiment_id)
+
+    async def stream():
+        last = None
+        while not await request.is_disconnected():
+            with db.session() as s:
+                payload = json.dumps(progress_payload(s.get(Experiment, experiment_id)))
+            if payload != last:
+                yield f"data: {payload}\n\n"
+                last = payload
+            await asyncio.sleep(1.0)
+
+    return StreamingResponse(stream(), media_type="text/event-stream")

@@ -1,0 +1,106 @@
+"""Request and response bodies of the REST API."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+ExperimentAction = Literal["start", "pause", "resume", "stop"]
+
+
+class ExperimentCreate(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    name: str = Field("", max_length=200)
+    task: str = "posture"
+    method: str = "dapper"
+    annotator: Literal["human", "simulated", "noisy", "overconfident"] = "human"
+    threshold: str | float = "medium"
+    preset: str = "fast"
+    seed: int = 0
+    max_queries: int = Field(500, ge=1, le=100_000)
+    queries_per_iteration: int = Field(10, ge=1, le=1000)
+    access_code: str | None = Field(None, max_length=100)
+
+
+class ExperimentOut(BaseModel):
+    model_config = ConfigDict(from_attributes=True)
+
+    id: int
+    name: str
+    task: str
+    method: str
+    annotator: str
+    threshold: float
+    preset: str
+    seed: int
+    max_queries: int
+    status: str
+    phase: str
+    progress: float
+    eta_s: float | None
+    iteration: int
+    message: str | None
+    created_at: datetime
+    updated_at: datetime
+    metrics: dict = {}
+
+
+class PolicyOut(BaseModel):
+    model_config = ConfigDict(from_attributes=True)
+
+    id: int
+    key: str
+    kind: str
+    iteration: int
+    features: dict
+    d_pref: float | None
+    checkpoint_url: str = ""
+
+
+class QueryOut(BaseModel):
+    id: int
+    iteration: int
+    status: str
+    policy_x: str
+    policy_i: str
+    episode_x: int
+    episode_i: int
+    left_is_x: bool
+    features_x: dict
+    features_i: dict
+    y: float | None = None
+    choice: str | None = None
+    annotator: str | None = None
+
+
+class NextQuery(BaseModel):
+    query_id: int
+    iteration: int
+    left_url: str | None
+    right_url: str | None
+    reference_url: str | None
+    batch_answered: int
+    batch_total: int
+    answered_total: int
+    max_queries: int
+    lease_expires_at: datetime
+
+
+class LabelIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    choice: Literal["left", "right", "cant_decide"]
+    annotator: str = Field(min_length=1, max_length=100)
+    code: str | None = None
+
+
+class LabelOut(BaseModel):
+    query_id: int
+    choice: str
+    y: float
+    left_is_x: bool
+    response_ms: int | None
+    created: bool

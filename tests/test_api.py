@@ -1,0 +1,150 @@
+"""The REST API on a real SQLite file migrated by Alembic: every route, auth and bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+
+from server.main import create_app
+from trainer.annotators.base import Query
+from trainer.store.annotator import DatabaseAnnotator
+from trainer.store.settings import Settings
+
+TOKEN = "test-token"
+AUTH = {"Authorization": f"Bearer {TOKEN}"}
+
+
+@pytest.fixture
+def client(tmp_path):
+    settings = Settings(data_dir=tmp_path, api_token=TOKEN, lease_seconds=60)
+    with TestClient(create_app(settings)) as c:
+        yield c
+
+
+def create(client, **body) -> dict:
+    r = client.post("/api/v1/experiments", json={"preset": "tiny", "max_queries": 20, **body}, headers=AUTH)
+    assert r.status_code == 201, r.text
+    return r.json()
+
+
+def add_queries(client, experiment_id: int, n: int) -> None:
+    f = np.tile([45.0, 0.0, 0.4, 50.0, 50.0, 0.0], (16, 1))
+    qs = [Query(k, 1, f"seed-{k:02d}", 0, "it-0001", k, f, f) for k in range(n)]
+    DatabaseAnnotator(client.app.state.db, experiment_id, seed=0).request(qs)
+
+
+def test_health_and_openapi(client):
+    assert client.get("/api/v1/health").json() == {"status": "ok"}
+    assert "/api/v1/experiments" in client.get("/openapi.json").json()["paths"]
+
+
+@pytest.mark.parametrize("headers", [{}, {"Authorization": "Bearer nope"}, {"Authorization": TOKEN}])
+def test_researcher_endpoints_need_the_token(client, headers):
+    r = client.get("/api/v1/experiments", headers=headers)
+    assert r.status_code == 401 and "token" in r.json()["detail"]
+
+
+@pytest.mark.parametrize(
+    ("body", "message"),
+    [
+        ({"method": "ppo"}, "choose one of: dapper"),
+        ({"task": "gallop"}, "choose one of: posture"),
+        ({"threshold": "huge"}, "small, medium, large"),
+        ({"preset": "huge"}, "choose one of: tiny, fast, paper"),
+        ({"annotator": "gpt"}, "annotator"),
+        ({"max_queries": 0}, "max_queries"),
+        ({"colour": "red"}, "colour"),
+    ],
+)
+def test_bad_experiments_are_422_with_a_message(client, body, message):
+    r = client.post("/api/v1/experiments", json=body, headers=AUTH)
+    assert r.status_code == 422 and message in r.json()["detail"]
+
+
+def test_experiment_lifecycle(client):
+    e = create(client, name="study 1")
+    assert e["status"] == "created" and e["threshold"] == 0.3 and e["metrics"]["labels"] == 0
+    assert client.get(f"/api/v1/experiments/{e['id']}", headers=AUTH).json()["name"] == "study 1"
+    assert [x["id"] for x in client.get("/api/v1/experiments", headers=AUTH).json()] == [e["id"]]
+    for action, status in (("start", "running"), ("pause", "paused"), ("resume", "running"), ("stop", "stopped")):
+        r = client.post(f"/api/v1/experiments/{e['id']}/{action}", headers=AUTH)
+        assert r.status_code == 200 and r.json()["status"] == status
+    r = client.post(f"/api/v1/experiments/{e['id']}/resume", headers=AUTH)
+    assert r.status_code == 409 and "stopped" in r.json()["detail"]
+    assert client.post(f"/api/v1/experiments/{e['id']}/explode", headers=AUTH).status_code == 422
+    assert client.get("/api/v1/experiments/999", headers=AUTH).status_code == 404
+    assert client.get(f"/api/v1/experiments/{e['id']}/progress", headers=AUTH).json()["status"] == "stopped"
+
+
+def test_labeling_flow(client):
+    e = create(client)
+    add_queries(client, e["id"], 2)
+    url = f"/api/v1/experiments/{e['id']}/queries/next"
+    r = client.get(url, params={"annotator": "ann"})
+    assert r.status_code == 409 and "not started" in r.json()["detail"]
+    client.post(f"/api/v1/experiments/{e['id']}/start", headers=AUTH)
+    first = client.get(url, params={"annotator": "ann"}).json()
+    assert first["batch_total"] == 2 and first["batch_answered"] == 0 and first["max_queries"] == 20
+    assert client.get(url, params={"annotator": "ann"}).json()["query_id"] == first["query_id"]
+    second = client.get(url, params={"annotator": "bob"}).json()
+    assert second["query_id"] != first["query_id"]
+    assert client.get(url, params={"annotator": "cid"}).status_code == 204
+
+    label = f"/api/v1/queries/{first['query_id']}/label"
+    r = client.post(label, json={"choice": "left", "annotator": "ann"})
+    assert r.status_code == 201 and r.json()["created"]
+    assert r.json()["y"] == (1.0 if r.json()["left_is_x"] else 0.0)
+    assert client.post(label, json={"choice": "left", "annotator": "ann"}).status_code == 200
+    assert client.post(label, json={"choice": "right", "annotator": "ann"}).status_code == 409
+    assert client.post(label, json={"choice": "up", "annotator": "ann"}).status_code == 422
+    assert client.post("/api/v1/queries/999/label", json={"choice": "left", "annotator": "ann"}).status_code == 404
+    r = client.post(f"/api/v1/queries/{second['query_id']}/label", json={"choice": "left", "annotator": "ann"})
+    assert r.status_code == 409 and "not leased" in r.json()["detail"]
+
+    assert client.delete(label, params={"annotator": "bob"}).status_code == 403
+    assert client.delete(label, params={"annotator": "ann"}).json() == {"query_id": first["query_id"], "undone": True}
+    assert client.post(label, json={"choice": "cant_decide", "annotator": "ann"}).json()["y"] == 0.5
+
+    queries = client.get(f"/api/v1/experiments/{e['id']}/queries", params={"status": "labelled"}, headers=AUTH)
+    assert [q["id"] for q in queries.json()] == [first["query_id"]] and queries.json()[0]["annotator"] == "ann"
+    assert (
+        client.get(f"/api/v1/experiments/{e['id']}/queries", params={"status": "odd"}, headers=AUTH).status_code == 422
+    )
+    lines = client.get(f"/api/v1/experiments/{e['id']}/export", headers=AUTH).text.splitlines()
+    assert len(lines) == 3 and '"choice":"cant_decide"' in lines[1]
+    assert client.get(f"/api/v1/experiments/{e['id']}", headers=AUTH).json()["metrics"]["labels"] == 1
+
+
+def test_access_code_and_paused_experiments(client):
+    e = create(client, access_code="s3cret")
+    add_queries(client, e["id"], 1)
+    client.post(f"/api/v1/experiments/{e['id']}/start", headers=AUTH)
+    url = f"/api/v1/experiments/{e['id']}/queries/next"
+    assert client.get(url, params={"annotator": "ann"}).status_code == 403
+    q = client.get(url, params={"annotator": "ann", "code": "s3cret"}).json()
+    client.post(f"/api/v1/experiments/{e['id']}/pause", headers=AUTH)
+    r = client.post(
+        f"/api/v1/queries/{q['query_id']}/label", json={"choice": "left", "annotator": "ann", "code": "s3cret"}
+    )
+    assert r.status_code == 409 and "paused" in r.json()["detail"]
+    assert client.get("/api/v1/experiments/999/queries/next", params={"annotator": "a"}).status_code == 404
+    assert client.get(url).status_code == 422  # no annotator name
+
+
+def test_policies_iterations_and_media(client, tmp_path):
+    e = create(client)
+    assert client.get(f"/api/v1/experiments/{e['id']}/iterations", headers=AUTH).json() == []
+    add_queries(client, e["id"], 1)
+    policies = client.get(f"/api/v1/experiments/{e['id']}/policies", headers=AUTH).json()
+    assert {p["key"] for p in policies} == {"seed-00", "it-0001"}
+    r = client.get(policies[0]["checkpoint_url"], headers=AUTH)
+    assert r.status_code == 404 and "not on disk" in r.json()["detail"]
+    clip = tmp_path / "media" / "experiments" / "1" / "clip.webm"
+    clip.parent.mkdir(parents=True)
+    clip.write_bytes(bytes(range(256)) * 4)
+    r = client.get("/media/experiments/1/clip.webm", headers={"Range": "bytes=10-19"})
+    assert r.status_code == 206 and r.content == bytes(range(10, 20)) and r.headers["content-type"] == "video/webm"
+    (tmp_path / "secret.webm").write_bytes(b"x")
+    for path in ("/media/../secret.webm", "/media/%2e%2e/secret.webm", "/media/experiments/1/none.webm"):
+        assert client.get(path).status_code == 404
