@@ -194,19 +194,17 @@ def test_the_loop_runs_on_answers_that_arrive_through_the_database(db, tmp_path)
         while not stop.is_set():
             with db.session() as s:
                 q = lease_next_query(s, exp, "sim", 60)
-                if q is None:
-                    stop.wait(0.1)
-                    continue
-                e = {
-                    side: float(d_pref(np.array([f[n] for n in f], dtype=float), task))
-                    for side, f in (("x", q.features_x), ("i", q.features_i))
-                }
-                better_x = e["x"] < e["i"]
-                choice = (
-                    "cant_decide" if abs(e["x"] - e["i"]) <= 0.3 else ("left" if better_x == q.left_is_x else "right")
-                )
-                answered.append(submit_label(s, q.id, "sim", choice).label.y)
-            stop.wait(0.01)
+                if q is not None:
+                    e = {
+                        side: float(d_pref(np.array(list(f.values()), dtype=float), task))
+                        for side, f in (("x", q.features_x), ("i", q.features_i))
+                    }
+                    better_x = e["x"] < e["i"]
+                    choice = "left" if better_x == q.left_is_x else "right"
+                    if abs(e["x"] - e["i"]) <= 0.3:
+                        choice = "cant_decide"
+                    answered.append(submit_label(s, q.id, "sim", choice).label.y)
+            stop.wait(0.02 if q is not None else 0.1)  # outside the transaction: never sit on the write lock
 
     thread = threading.Thread(target=human)
     thread.start()

@@ -34,7 +34,8 @@ def _experiment_args(p: argparse.ArgumentParser, many: bool) -> None:
         p.add_argument("--seed", type=int, default=0)
 
 
-def _parser() -> argparse.ArgumentParser:
+def build_parser() -> tuple[argparse.ArgumentParser, argparse._SubParsersAction]:
+    """The parser of the trainer's commands and its sub-command group, which ``server.cli`` extends."""
     parser = argparse.ArgumentParser(prog="dapper", description="DAPPER preference-based RL for a quadruped.")
     sub = parser.add_subparsers(dest="command", required=True)
     bench = sub.add_parser("bench", help="benchmarks that print one JSON object")
@@ -52,7 +53,9 @@ def _parser() -> argparse.ArgumentParser:
     report = sub.add_parser("report", help="figures (PNG) and a markdown table from run directories")
     report.add_argument("dirs", nargs="+", type=Path)
     report.add_argument("--out", type=Path, default=None, help="where to write (default: the first directory)")
-    return parser
+    worker = sub.add_parser("worker", help="run the experiments of the database (DAPPER_DATABASE_URL)")
+    worker.add_argument("--once", action="store_true", help="return when no experiment is waiting")
+    return parser, sub
 
 
 def _config(args: argparse.Namespace, **fields: object):
@@ -107,24 +110,35 @@ def _sweep(args: argparse.Namespace) -> list[dict]:
     return run_sweep(sweep_specs(base, methods, thresholds, seeds, args.out), args.jobs)
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+def run_command(args: argparse.Namespace) -> None:
+    """Carry out one of the trainer's commands; ValueError for bad input."""
+    if args.command == "bench" and args.bench == "train":
+        if args.video is not None and args.video.suffix.lower() != ".webm":
+            raise ValueError(f"--video must end in .webm, got {args.video}")
+        from trainer.bench import bench_train
+
+        print(json.dumps(bench_train(args.preset, args.task, args.seed, args.video, args.iterations), indent=2))
+    elif args.command == "run":
+        print(json.dumps(_run(args), indent=2))
+    elif args.command == "sweep":
+        print(json.dumps(_sweep(args), indent=2))
+    elif args.command == "report":
+        from trainer.loop.report import write_report
+
+        for path in write_report(args.dirs, args.out or args.dirs[0]):
+            print(path)
+    elif args.command == "worker":
+        from trainer.worker import Worker
+
+        worker = Worker()
+        print(f"dapper worker {worker.id} on {worker.settings.url}", file=sys.stderr)
+        worker.run_forever(once=args.once)
+
+
+def guarded(action, args: argparse.Namespace) -> int:
+    """Run ``action(args)`` with bad input as a one-line error (exit 2), never a traceback."""
     try:
-        if args.command == "bench" and args.bench == "train":
-            if args.video is not None and args.video.suffix.lower() != ".webm":
-                raise ValueError(f"--video must end in .webm, got {args.video}")
-            from trainer.bench import bench_train
-
-            print(json.dumps(bench_train(args.preset, args.task, args.seed, args.video, args.iterations), indent=2))
-        elif args.command == "run":
-            print(json.dumps(_run(args), indent=2))
-        elif args.command == "sweep":
-            print(json.dumps(_sweep(args), indent=2))
-        elif args.command == "report":
-            from trainer.loop.report import write_report
-
-            for path in write_report(args.dirs, args.out or args.dirs[0]):
-                print(path)
+        action(args)
     except ValueError as err:
         print(f"dapper: error: {err}", file=sys.stderr)
         return 2
@@ -132,6 +146,11 @@ def main(argv: list[str] | None = None) -> int:
         print("dapper: interrupted; run the same command again to resume", file=sys.stderr)
         return 130
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser, _ = build_parser()
+    return guarded(run_command, parser.parse_args(argv))
 
 
 if __name__ == "__main__":

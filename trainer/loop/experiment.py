@@ -158,9 +158,10 @@ class Experiment:
         self.ppo: LagrangianPPOConfig = get_preset(
             self.cfg.preset, num_iterations=self.cfg.ppo_iterations, nthread=self.cfg.nthread
         )
-        self.annotator = annotator or make_annotator(
-            self.cfg.annotator, self.task, self.cfg.threshold, seed=self._seed("annotator")
-        )
+        if annotator is None and self.cfg.annotator != "human":
+            annotator = make_annotator(self.cfg.annotator, self.task, self.cfg.threshold, seed=self._seed("annotator"))
+        self.annotator = annotator
+        """None for a human experiment until the platform's worker gives it its database annotator."""
         self.progress = progress or (lambda _event: None)
         self.sampler = QuerySampler(self.cfg.alpha)
         self.archive = PolicyArchive(self.out / "policies")
@@ -229,6 +230,8 @@ class Experiment:
         return self._wall_before + time.perf_counter() - self._started
 
     def run(self) -> dict:
+        if self.annotator is None:
+            raise ValueError("a human annotator answers through the platform: start it with `dapper up`")
         self._wall_before = self.iterations[-1]["wall_s"] if self.iterations else 0.0
         self._started = time.perf_counter()
         if self.method.policy_to_policy:

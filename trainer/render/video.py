@@ -18,10 +18,20 @@ from trainer.sim.env import MODEL_PATH
 CODECS = ("VP90", "VP80")
 
 
+_working_codec: list[str] = []
+"""The first codec of CODECS that this OpenCV build writes, found once per process."""
+
+
 def _writer(path: Path, fps: float, size: tuple[int, int]) -> cv2.VideoWriter:
-    for codec in CODECS:
-        writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*codec), fps, size)
+    for codec in _working_codec or CODECS:
+        level = cv2.utils.logging.getLogLevel()
+        cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)  # a failed probe warns on every clip
+        try:
+            writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*codec), fps, size)
+        finally:
+            cv2.utils.logging.setLogLevel(level)
         if writer.isOpened():
+            _working_codec[:] = [codec]
             return writer
         writer.release()
     raise RuntimeError(f"OpenCV cannot write WebM with any of {CODECS}")

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from datetime import timedelta
 
 import numpy as np
@@ -12,7 +12,7 @@ from trainer.annotators.base import Query
 from trainer.features.extractor import policy_features
 from trainer.features.tasks import FEATURE_NAMES
 from trainer.store.db import Database
-from trainer.store.models import Label, PolicyRecord, QueryRecord, utcnow
+from trainer.store.models import Clip, Label, PolicyRecord, QueryRecord, utcnow
 
 
 def named_features(features: np.ndarray) -> dict[str, float | None]:
@@ -23,15 +23,28 @@ def named_features(features: np.ndarray) -> dict[str, float | None]:
 class DatabaseAnnotator:
     """``Annotator`` whose answers arrive through the database.
 
-    ``request`` stores each query with a random side mapping (x on the left or the right); ``collect`` hands
+    ``request`` stores each query with a random side mapping (x on the left or the right) and its clips when a
+    renderer is given; ``collect`` hands
     the loop a batch only when every query of it is answered and the newest answer is ``undo_grace_s`` old, and
     closes the batch in the same transaction, so an annotator can still undo their last answer for a moment and
     an undo never races the worker.
     """
 
-    def __init__(self, db: Database, experiment_id: int, seed: int, undo_grace_s: float = 5.0) -> None:
+    def __init__(
+        self,
+        db: Database,
+        experiment_id: int,
+        seed: int,
+        undo_grace_s: float = 5.0,
+        checkpoint_dir: str = "",
+        render: Callable[[str, int], str] | None = None,
+    ) -> None:
+        """``checkpoint_dir``: where the archive's checkpoints are, relative to the media folder. ``render(policy,
+        episode)`` writes that archived episode's clip and returns its media-relative path (None: no clips)."""
         self.db = db
         self.experiment_id = experiment_id
+        self.checkpoint_dir = checkpoint_dir
+        self.render = render
         self.rng = np.random.default_rng(seed)
         self.undo_grace_s = undo_grace_s
         self._outstanding: list[int] = []
@@ -54,29 +67,55 @@ class DatabaseAnnotator:
             session.flush()
         return row.id
 
+    def _clip_path(self, key: str, episode: int) -> str | None:
+        """Render outside any transaction: a clip takes seconds and the write lock must not wait for it."""
+        return self.render(key, episode) if self.render is not None else None
+
+    def _clip_id(self, session, policy_id: int, episode: int, path: str | None) -> int | None:
+        if path is None:
+            return None
+        clip = session.scalar(
+            select(Clip).where(
+                Clip.experiment_id == self.experiment_id, Clip.policy_id == policy_id, Clip.episode == episode
+            )
+        )
+        if clip is None:
+            clip = Clip(experiment_id=self.experiment_id, policy_id=policy_id, episode=episode, path=path)
+            session.add(clip)
+            session.flush()
+        return clip.id
+
     def request(self, queries: Sequence[Query]) -> None:
-        with self.db.session() as s:
-            for q in queries:
-                existing = s.scalar(
-                    select(QueryRecord).where(
+        """Store the queries with their clips, each as soon as its clips are rendered, so that an annotator
+        can start on the first query while the others render."""
+        for q in queries:
+            with self.db.session() as s:
+                stored = s.scalar(
+                    select(QueryRecord.id).where(
                         QueryRecord.experiment_id == self.experiment_id, QueryRecord.loop_query_id == q.query_id
                     )
                 )
-                if existing is None:  # a resumed worker asks again for queries it stored before the crash
-                    s.add(
-                        QueryRecord(
-                            experiment_id=self.experiment_id,
-                            iteration=q.iteration,
-                            loop_query_id=q.query_id,
-                            policy_x_id=self._policy_id(s, q.policy_x, q.iteration),
-                            episode_x=q.episode_x,
-                            policy_i_id=self._policy_id(s, q.policy_i, q.iteration),
-                            episode_i=q.episode_i,
-                            left_is_x=bool(self.rng.random() < 0.5),
-                            features_x=named_features(q.features_x),
-                            features_i=named_features(q.features_i),
-                        )
+            if stored is not None:  # a resumed worker asks again for queries it stored before the crash
+                continue
+            path_x, path_i = self._clip_path(q.policy_x, q.episode_x), self._clip_path(q.policy_i, q.episode_i)
+            with self.db.session() as s:
+                px, pi = self._policy_id(s, q.policy_x, q.iteration), self._policy_id(s, q.policy_i, q.iteration)
+                s.add(
+                    QueryRecord(
+                        experiment_id=self.experiment_id,
+                        iteration=q.iteration,
+                        loop_query_id=q.query_id,
+                        policy_x_id=px,
+                        episode_x=q.episode_x,
+                        policy_i_id=pi,
+                        episode_i=q.episode_i,
+                        clip_x_id=self._clip_id(s, px, q.episode_x, path_x),
+                        clip_i_id=self._clip_id(s, pi, q.episode_i, path_i),
+                        left_is_x=bool(self.rng.random() < 0.5),
+                        features_x=named_features(q.features_x),
+                        features_i=named_features(q.features_i),
                     )
+                )
         self._outstanding = [q.query_id for q in queries]
 
     def collect(self) -> dict[int, float]:

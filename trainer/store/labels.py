@@ -76,9 +76,18 @@ def lease_next_query(
     )
     if free is None:
         return None
-    free.status, free.leased_to, free.leased_at = "leased", annotator.id, now
-    free.lease_expires_at = now + timedelta(seconds=lease_seconds)
-    return free
+    return lease_query(session, free, annotator.name, lease_seconds, now)
+
+
+def lease_query(
+    session: Session, query: QueryRecord, annotator_name: str, lease_seconds: float, now: datetime | None = None
+) -> QueryRecord:
+    """Lease this query to the annotator (the caller has checked that it is free)."""
+    now = now or utcnow()
+    annotator = get_annotator(session, annotator_name)
+    query.status, query.leased_to, query.leased_at = "leased", annotator.id, now
+    query.lease_expires_at = now + timedelta(seconds=lease_seconds)
+    return query
 
 
 @dataclass

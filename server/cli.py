@@ -1,0 +1,131 @@
+"""The `dapper` command: the trainer's commands plus `serve` (the web service) and `up` (service + worker)."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+from dataclasses import replace
+
+from sqlalchemy import select
+
+from trainer.annotators import parse_threshold
+from trainer.cli import build_parser, guarded, run_command
+from trainer.features.tasks import TASKS
+from trainer.loop.experiment import ExperimentConfig
+from trainer.rl.config import PRESETS
+from trainer.store.db import Database
+from trainer.store.models import Experiment
+from trainer.store.settings import Settings
+
+
+def _serve_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--host", default=None, help="default DAPPER_HOST or 127.0.0.1")
+    p.add_argument("--port", type=int, default=None, help="default DAPPER_PORT or 8000")
+
+
+def parser() -> argparse.ArgumentParser:
+    root, sub = build_parser()
+    _serve_args(sub.add_parser("serve", help="the web service: REST API, label page, media"))
+    up = sub.add_parser("up", help="server and worker on the embedded SQLite, with a default experiment")
+    _serve_args(up)
+    up.add_argument(
+        "--simulated",
+        default=None,
+        metavar="THRESHOLD",
+        help="run headless: the default experiment is answered by the simulated annotator at this "
+        "threshold (small, medium, large or a number) through the database",
+    )
+    up.add_argument("--task", default="posture", choices=list(TASKS))
+    up.add_argument("--preset", default="fast", choices=list(PRESETS))
+    up.add_argument("--max-queries", type=int, default=200)
+    return root
+
+
+def default_experiment(settings: Settings, args: argparse.Namespace) -> tuple[int, bool]:
+    """The experiment `dapper up` works on: the newest one, or a new running one (id, created)."""
+    db = Database(settings.url)
+    try:
+        with db.session() as s:
+            newest = s.scalar(select(Experiment).order_by(Experiment.id.desc()).limit(1))
+            if newest is not None and args.simulated is None:
+                return newest.id, False
+            human = args.simulated is None
+            cfg = ExperimentConfig(
+                task=args.task,
+                preset=args.preset,
+                max_queries=args.max_queries,
+                annotator="human" if human else "simulated",
+                threshold="medium" if human else parse_threshold(args.simulated),
+            ).validated()
+            row = Experiment(
+                name=f"{args.task} ({'human' if human else f'simulated {cfg.threshold:g}'})",
+                task=cfg.task,
+                method=cfg.method,
+                annotator=cfg.annotator,
+                threshold=cfg.threshold,
+                preset=cfg.preset,
+                seed=cfg.seed,
+                max_queries=cfg.max_queries,
+                config=replace(cfg, poll_interval=1.0).to_dict(),
+                status="running",
+            )
+            s.add(row)
+            s.flush()
+            return row.id, True
+    finally:
+        db.dispose()
+
+
+def serve(settings: Settings) -> None:
+    import uvicorn
+
+    from server.main import create_app
+
+    uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level="warning")
+
+
+def up(args: argparse.Namespace, settings: Settings) -> None:
+    from server.auth import ensure_token
+
+    token, generated = ensure_token(settings)
+    experiment_id, created = default_experiment(settings, args)
+    worker = subprocess.Popen([sys.executable, "-m", "trainer.cli", "worker"], env=os.environ.copy())
+    base = f"http://{settings.host}:{settings.port}"
+    print(f"dapper is up: {base}  (API docs {base}/docs)", flush=True)
+    print(
+        f"  experiment {experiment_id} {'created' if created else 'resumed'}; label page {base}/label/{experiment_id}"
+    )
+    kept = f" (generated, kept in {settings.data_dir / 'api_token'})" if generated else ""
+    print(f"  researcher token{kept}: {token}", flush=True)
+    try:
+        serve(settings)
+    finally:
+        worker.send_signal(signal.SIGINT)
+        try:
+            worker.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            worker.kill()
+
+
+def dispatch(args: argparse.Namespace) -> None:
+    if args.command in ("serve", "up"):
+        settings = Settings()
+        overrides = {k: v for k, v in (("host", args.host), ("port", args.port)) if v is not None}
+        settings = settings.model_copy(update=overrides)
+        if args.command == "serve":
+            serve(settings)
+        else:
+            up(args, settings)
+    else:
+        run_command(args)
+
+
+def main(argv: list[str] | None = None) -> int:
+    return guarded(dispatch, parser().parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,153 @@
+"""Server and worker as real processes on one SQLite file: headless runs, human labels over HTTP, kill -9."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import httpx
+import pytest
+
+TOKEN = "platform-token"
+AUTH = {"Authorization": f"Bearer {TOKEN}"}
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Platform:
+    def __init__(self, data: Path) -> None:
+        self.port = free_port()
+        self.env = {
+            **os.environ,
+            "DAPPER_DATA_DIR": str(data),
+            "DAPPER_API_TOKEN": TOKEN,
+            "DAPPER_PORT": str(self.port),
+            "DAPPER_LEASE_SECONDS": "20",
+        }
+        self.server = subprocess.Popen([sys.executable, "-m", "server.cli", "serve"], env=self.env)
+        self.worker: subprocess.Popen | None = None
+        self.http = httpx.Client(base_url=f"http://127.0.0.1:{self.port}", timeout=30)
+        for _ in range(200):
+            try:
+                if self.http.get("/api/v1/health").status_code == 200:
+                    break
+            except httpx.TransportError:
+                time.sleep(0.1)
+        else:
+            raise RuntimeError("server did not come up")
+
+    def start_worker(self) -> None:
+        self.worker = subprocess.Popen(
+            [sys.executable, "-m", "trainer.cli", "worker"],
+            env=self.env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+
+    def experiment(self, **body) -> int:
+        body = {"preset": "tiny", "max_queries": 10, "queries_per_iteration": 5, **body}
+        r = self.http.post("/api/v1/experiments", json=body, headers=AUTH)
+        assert r.status_code == 201, r.text
+        eid = r.json()["id"]
+        assert self.http.post(f"/api/v1/experiments/{eid}/start", headers=AUTH).status_code == 200
+        return eid
+
+    def get(self, eid: int) -> dict:
+        return self.http.get(f"/api/v1/experiments/{eid}", headers=AUTH).json()
+
+    def wait(self, eid: int, until, timeout: float = 300) -> dict:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            e = self.get(eid)
+            if until(e):
+                return e
+            assert e["status"] != "failed", e["message"]
+            time.sleep(0.5)
+        raise AssertionError(f"timed out; last state {e}")
+
+    def close(self) -> None:
+        for p in (self.worker, self.server):
+            if p is not None and p.poll() is None:
+                p.terminate()
+                p.wait(timeout=20)
+        self.http.close()
+
+
+@pytest.fixture
+def platform(tmp_path):
+    p = Platform(tmp_path)
+    yield p
+    p.close()
+
+
+def test_headless_experiment_through_the_database(platform):
+    platform.start_worker()
+    eid = platform.experiment(annotator="simulated", threshold="small")
+    e = platform.wait(eid, lambda e: e["status"] == "finished")
+    assert e["metrics"]["labels"] == 10 and e["metrics"]["iterations"] == 2 and e["iteration"] == 2
+    its = platform.http.get(f"/api/v1/experiments/{eid}/iterations", headers=AUTH).json()
+    assert [it["iteration"] for it in its] == [1, 2] and all("d_pref" in it for it in its)
+    policies = platform.http.get(f"/api/v1/experiments/{eid}/policies", headers=AUTH).json()
+    learned = [p for p in policies if p["kind"] == "learned"]
+    assert len(learned) == 2
+    ckpt = platform.http.get(learned[0]["checkpoint_url"], headers=AUTH)
+    assert ckpt.status_code == 200 and len(ckpt.content) > 1000
+    queries = platform.http.get(f"/api/v1/experiments/{eid}/queries", headers=AUTH).json()
+    assert len(queries) == 10 and all(q["annotator"] == "simulated-0.2" for q in queries)
+
+
+def test_annotators_over_http_and_a_killed_worker(platform):
+    platform.start_worker()
+    eid = platform.experiment(annotator="human")
+    served: list[int] = []
+    errors: list[str] = []
+    stop = threading.Event()
+
+    def annotator(name: str) -> None:
+        with httpx.Client(base_url=platform.http.base_url, timeout=30) as http:
+            while not stop.is_set():
+                r = http.get(f"/api/v1/experiments/{eid}/queries/next", params={"annotator": name})
+                if r.status_code != 200:
+                    if r.status_code not in (204, 409):
+                        errors.append(r.text)
+                    stop.wait(0.2)
+                    continue
+                q = r.json()
+                served.append(q["query_id"])
+                assert q["left_url"] and q["right_url"] and q["reference_url"]
+                r = http.post(f"/api/v1/queries/{q['query_id']}/label", json={"choice": "left", "annotator": name})
+                if r.status_code not in (200, 201):
+                    errors.append(r.text)
+
+    # Kill the worker while it trains iteration 2's policy or waits for its labels, then start another.
+    platform.wait(eid, lambda e: e["iteration"] >= 1 and e["metrics"]["pending"] > 0, timeout=300)
+    threads = [threading.Thread(target=annotator, args=(f"ann{k}",)) for k in range(4)]
+    for t in threads:
+        t.start()
+    try:
+        platform.wait(eid, lambda e: e["metrics"]["iterations"] >= 1, timeout=300)
+        platform.worker.send_signal(signal.SIGKILL)
+        platform.worker.wait()
+        platform.start_worker()
+        e = platform.wait(eid, lambda e: e["status"] == "finished", timeout=400)
+    finally:
+        stop.set()
+        for t in threads:
+            t.join()
+    assert errors == []
+    assert e["metrics"]["labels"] == 10 and e["metrics"]["pending"] == 0
+    queries = platform.http.get(f"/api/v1/experiments/{eid}/queries", headers=AUTH).json()
+    assert len(queries) == 10 and len({q["id"] for q in queries}) == 10
+    assert sorted(set(served)) == sorted(q["id"] for q in queries)  # every query reached an annotator
+    r = platform.http.get(f"/api/v1/experiments/{eid}/queries/next", params={"annotator": "late"})
+    assert r.status_code == 409 and "finished" in r.json()["detail"]
