@@ -280,11 +280,13 @@ class Experiment:
         return PreferencePairs(np.concatenate(fx), np.concatenate(fi), np.full(sum(len(f) for f in fx), np.nan))
 
     def reward_models(self, upto: int) -> tuple[PreferenceRewardModel, Discriminator, dict]:
-        """R_H and D fitted on the labels of iterations 1..upto (fresh weights, seeded by ``upto``)."""
+        """R_H and D fitted on the labels of iterations 1..upto, from the run's initial weights."""
         if self._models is not None and self._models[0] == upto:
             return self._models[1:]
-        reward_model = PreferenceRewardModel(self.task, self._seed("reward-model", upto))
-        discriminator = Discriminator(self.task, self._seed("discriminator", upto))
+        # The same initial weights at every update: before any decided label R_H stays one fixed random
+        # function, rather than a new one each iteration that a continued policy (baseline) would chase.
+        reward_model = PreferenceRewardModel(self.task, self._seed("reward-model"))
+        discriminator = Discriminator(self.task, self._seed("discriminator"))
         pairs = self._labelled_pairs(upto)
         stats: dict = {}
         if len(pairs.y):
