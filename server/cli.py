@@ -79,11 +79,17 @@ def default_experiment(settings: Settings, args: argparse.Namespace) -> tuple[in
         db.dispose()
 
 
-def serve(settings: Settings) -> None:
+def serve(settings: Settings, announce: bool = True) -> None:
     import uvicorn
 
+    from server.auth import ensure_token
     from server.main import create_app
 
+    token, generated = ensure_token(settings)
+    if announce:
+        print(f"dapper serve: http://{settings.host}:{settings.port} (API docs at /docs)", flush=True)
+        if generated:
+            print(f"  researcher token (generated, kept in {settings.data_dir / 'api_token'}): {token}", flush=True)
     uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level="warning")
 
 
@@ -101,7 +107,7 @@ def up(args: argparse.Namespace, settings: Settings) -> None:
     kept = f" (generated, kept in {settings.data_dir / 'api_token'})" if generated else ""
     print(f"  researcher token{kept}: {token}", flush=True)
     try:
-        serve(settings)
+        serve(settings, announce=False)
     finally:
         worker.send_signal(signal.SIGINT)
         try:

@@ -148,3 +148,29 @@ def test_policies_iterations_and_media(client, tmp_path):
     (tmp_path / "secret.webm").write_bytes(b"x")
     for path in ("/media/../secret.webm", "/media/%2e%2e/secret.webm", "/media/experiments/1/none.webm"):
         assert client.get(path).status_code == 404
+
+
+def test_reference_clip_upload_and_pick(client):
+    e = create(client)
+    url = f"/api/v1/experiments/{e['id']}/reference"
+    webm = b"\x1a\x45\xdf\xa3" + b"\0" * 100
+    assert client.put(url, content=webm, headers={**AUTH, "Content-Type": "video/mp4"}).status_code == 415
+    assert client.put(url, content=b"not a clip", headers={**AUTH, "Content-Type": "video/webm"}).status_code == 422
+    r = client.put(url, content=webm, headers={**AUTH, "Content-Type": "video/webm"})
+    assert r.status_code == 200 and client.get(r.json()["reference_url"]).content == webm
+    add_queries(client, e["id"], 1)
+    policies = client.get(f"/api/v1/experiments/{e['id']}/policies", headers=AUTH).json()
+    r = client.post(f"{url}/{policies[0]['id']}", headers=AUTH)
+    assert r.status_code == 409 and "no rendered clip" in r.json()["detail"]
+    assert client.post(f"{url}/999", headers=AUTH).status_code == 404
+    client.post(f"/api/v1/experiments/{e['id']}/start", headers=AUTH)
+    q = client.get(f"/api/v1/experiments/{e['id']}/queries/next", params={"annotator": "a"}).json()
+    assert q["reference_url"].endswith("reference_upload.webm")
+
+
+def test_progress_stream(client):
+    e = create(client)
+    with client.stream("GET", f"/api/v1/experiments/{e['id']}/events", headers=AUTH) as r:
+        assert r.headers["content-type"].startswith("text/event-stream")
+        first = next(r.iter_lines())
+    assert first.startswith("data: ") and '"status": "created"' in first

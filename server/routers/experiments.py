@@ -14,7 +14,7 @@ from sqlalchemy import case, func, select
 from server.deps import DatabaseDep, Researcher, SessionDep, SettingsDep, get_experiment
 from server.schemas import ExperimentAction, ExperimentCreate, ExperimentOut, PolicyOut, QueryOut
 from trainer.loop.experiment import ExperimentConfig
-from trainer.store.models import QUERY_STATUSES, Annotator, Experiment, Label, PolicyRecord, QueryRecord
+from trainer.store.models import QUERY_STATUSES, Annotator, Clip, Experiment, Label, PolicyRecord, QueryRecord
 
 router = APIRouter(prefix="/api/v1/experiments", tags=["experiments"], dependencies=[Researcher])
 
@@ -225,3 +225,49 @@ async def events(experiment_id: int, request: Request, db: DatabaseDep) -> Strea
             await asyncio.sleep(1.0)
 
     return StreamingResponse(stream(), media_type="text/event-stream")
+
+
+REFERENCE_LIMIT = 50 * 1024 * 1024
+
+
+def _set_reference(session, experiment_id: int, path: str, policy_id: int | None) -> dict:
+    for old in session.scalars(select(Clip).where(Clip.experiment_id == experiment_id, Clip.kind == "reference")):
+        session.delete(old)
+    session.add(Clip(experiment_id=experiment_id, policy_id=policy_id, kind="reference", path=path))
+    return {"reference_url": f"/media/{path}"}
+
+
+@router.put(
+    "/{experiment_id}/reference",
+    openapi_extra={
+        "requestBody": {"content": {"video/webm": {"schema": {"type": "string", "format": "binary"}}}, "required": True}
+    },
+)
+async def upload_reference(experiment_id: int, request: Request, db: DatabaseDep, settings: SettingsDep) -> dict:
+    """Upload the reference clip shown above the candidates (a WebM file as the request body)."""
+    with db.session() as s:
+        get_experiment(s, experiment_id)
+    if request.headers.get("content-type", "").split(";")[0].strip() != "video/webm":
+        raise HTTPException(415, "send the clip as the body with Content-Type: video/webm")
+    body = await request.body()
+    if not body.startswith(b"\x1a\x45\xdf\xa3") or len(body) > REFERENCE_LIMIT:
+        raise HTTPException(422, "the body is not a WebM file (or is larger than 50 MB)")
+    relative = f"experiments/{experiment_id}/reference_upload.webm"
+    target = settings.media / relative
+    target.parent.mkdir(parents=True, exist_ok=True)
+    target.write_bytes(body)
+    with db.session() as s:
+        return _set_reference(s, experiment_id, relative, None)
+
+
+@router.post("/{experiment_id}/reference/{policy_id}")
+def pick_reference(experiment_id: int, policy_id: int, session: SessionDep) -> dict:
+    """Use an archived policy as the reference: one of its clips that the worker has rendered."""
+    get_experiment(session, experiment_id)
+    policy = session.get(PolicyRecord, policy_id)
+    if policy is None or policy.experiment_id != experiment_id:
+        raise HTTPException(404, f"no policy {policy_id} in experiment {experiment_id}")
+    clip = session.scalar(select(Clip).where(Clip.policy_id == policy_id, Clip.kind == "candidate").limit(1))
+    if clip is None:
+        raise HTTPException(409, f"policy {policy.key} has no rendered clip yet; pick one that was in a query")
+    return _set_reference(session, experiment_id, clip.path, policy_id)

@@ -8,6 +8,8 @@ databases (PostgreSQL) use their own defaults and row locks (``with_for_update``
 
 from __future__ import annotations
 
+import contextlib
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -55,7 +57,13 @@ def migrate(url: str) -> None:
 
 
 class Database:
-    """An engine and its session factory; ``with db.session() as s:`` commits on success, rolls back on error."""
+    """An engine and its session factory; ``with db.session() as s:`` commits on success, rolls back on error.
+
+    On SQLite the threads of one process also take a lock around each transaction: SQLite's own busy handler
+    retries a locked database after sleeps of up to 100 ms, which gave 20 concurrent annotators a label p95 of
+    580 ms; a process lock hands the database from one request to the next at once. Other processes (the
+    worker) still meet at SQLite's lock.
+    """
 
     def __init__(self, url: str, apply_migrations: bool = True) -> None:
         if apply_migrations:
@@ -63,10 +71,11 @@ class Database:
         self.url = url
         self.engine = make_engine(url)
         self.sessions = sessionmaker(self.engine, expire_on_commit=False)
+        self._lock = threading.Lock() if url.startswith("sqlite") else contextlib.nullcontext()
 
     @contextmanager
     def session(self) -> Iterator[Session]:
-        with self.sessions() as s, s.begin():
+        with self._lock, self.sessions() as s, s.begin():
             yield s
 
     def dispose(self) -> None:
