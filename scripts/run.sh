@@ -1,11 +1,10 @@
 #!/usr/bin/env bash
-# Install the project into .venv and run the main job. Until the web platform lands (see README), the main job
-# is a headless DAPPER experiment with the simulated annotator, then its figures. Extra arguments go to
-# `dapper run`; rerunning resumes.
+# Install the project into .venv and run the main job: `dapper up` (server + worker on the embedded SQLite
+# database under data/). Without arguments it runs headless with the simulated annotator at the medium
+# threshold; arguments replace that (e.g. `--preset tiny --simulated small`, or `--preset fast` for a
+# human-labelled experiment). Ctrl-C stops both; running it again resumes.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/install.sh
-mkdir -p data
-.venv/bin/dapper run --method dapper --task posture --preset fast --threshold medium --max-queries 100 \
-  --out data/dapper_posture "$@"
-.venv/bin/dapper report data/dapper_posture
+if [ "$#" -eq 0 ]; then set -- --simulated medium; fi
+exec .venv/bin/dapper up "$@"

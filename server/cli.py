@@ -28,7 +28,7 @@ def _serve_args(p: argparse.ArgumentParser) -> None:
 
 def parser() -> argparse.ArgumentParser:
     root, sub = build_parser()
-    _serve_args(sub.add_parser("serve", help="the web service: REST API, label page, media"))
+    _serve_args(sub.add_parser("serve", help="the web service: REST API and media"))
     up = sub.add_parser("up", help="server and worker on the embedded SQLite, with a default experiment")
     _serve_args(up)
     up.add_argument(
@@ -101,9 +101,9 @@ def up(args: argparse.Namespace, settings: Settings) -> None:
     worker = subprocess.Popen([sys.executable, "-m", "trainer.cli", "worker"], env=os.environ.copy())
     base = f"http://{settings.host}:{settings.port}"
     print(f"dapper is up: {base}  (API docs {base}/docs)", flush=True)
-    print(
-        f"  experiment {experiment_id} {'created' if created else 'resumed'}; label page {base}/label/{experiment_id}"
-    )
+    state = "created" if created else "resumed"
+    print(f"  experiment {experiment_id} {state}: {base}/api/v1/experiments/{experiment_id}")
+    print(f"  annotators: {base}/api/v1/experiments/{experiment_id}/queries/next?annotator=NAME")
     kept = f" (generated, kept in {settings.data_dir / 'api_token'})" if generated else ""
     print(f"  researcher token{kept}: {token}", flush=True)
     try:

@@ -151,3 +151,34 @@ def test_annotators_over_http_and_a_killed_worker(platform):
     assert sorted(set(served)) == sorted(q["id"] for q in queries)  # every query reached an annotator
     r = platform.http.get(f"/api/v1/experiments/{eid}/queries/next", params={"annotator": "late"})
     assert r.status_code == 409 and "finished" in r.json()["detail"]
+
+
+def test_dapper_up_runs_a_headless_experiment_and_stops_cleanly(tmp_path):
+    port = free_port()
+    env = {**os.environ, "DAPPER_DATA_DIR": str(tmp_path), "DAPPER_PORT": str(port)}
+    env.pop("DAPPER_API_TOKEN", None)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "server.cli", "up", "--simulated", "small", "--preset", "tiny", "--max-queries", "10"],
+        env=env,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        lines = [proc.stdout.readline() for _ in range(4)]
+        assert lines[0].startswith(f"dapper is up: http://127.0.0.1:{port}")
+        token = lines[3].rsplit(": ", 1)[1].strip()
+        assert token == (tmp_path / "api_token").read_text().strip()
+        http = httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=30)
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline:
+            try:
+                e = http.get("/api/v1/experiments/1", headers={"Authorization": f"Bearer {token}"}).json()
+            except httpx.TransportError:
+                e = {}
+            if e.get("status") == "finished":
+                break
+            time.sleep(0.5)
+        assert e["status"] == "finished" and e["metrics"]["labels"] == 10 and e["annotator"] == "simulated"
+    finally:
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=30) is not None

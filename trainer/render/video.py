@@ -7,6 +7,9 @@ they cost about ten times the frame rate.
 
 from __future__ import annotations
 
+import contextlib
+import os
+import sys
 from pathlib import Path
 
 import cv2
@@ -18,20 +21,26 @@ from trainer.sim.env import MODEL_PATH
 CODECS = ("VP90", "VP80")
 
 
-_working_codec: list[str] = []
-"""The first codec of CODECS that this OpenCV build writes, found once per process."""
+@contextlib.contextmanager
+def _stderr_silenced():
+    """OpenCV's FFmpeg backend prints "tag VP90 is not supported with codec id 166" on every VP9 writer it opens
+    (and then writes VP9 all the same), straight to file descriptor 2; a worker would print it for every clip."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with open(os.devnull, "w") as null:
+        os.dup2(null.fileno(), 2)
+        try:
+            yield
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
 
 
 def _writer(path: Path, fps: float, size: tuple[int, int]) -> cv2.VideoWriter:
-    for codec in _working_codec or CODECS:
-        level = cv2.utils.logging.getLogLevel()
-        cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)  # a failed probe warns on every clip
-        try:
+    for codec in CODECS:
+        with _stderr_silenced():
             writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*codec), fps, size)
-        finally:
-            cv2.utils.logging.setLogLevel(level)
         if writer.isOpened():
-            _working_codec[:] = [codec]
             return writer
         writer.release()
     raise RuntimeError(f"OpenCV cannot write WebM with any of {CODECS}")
