@@ -21,7 +21,7 @@ router = APIRouter(prefix="/api/v1/experiments", tags=["experiments"], dependenc
 TRANSITIONS: dict[str, tuple[tuple[str, ...], str]] = {
     "start": (("created",), "running"),
     "pause": (("running",), "paused"),
-    "resume": (("paused",), "running"),
+    "resume": (("paused", "failed"), "running"),
     "stop": (("created", "running", "paused"), "stopped"),
 }
 
