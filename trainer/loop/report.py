@@ -19,9 +19,16 @@ from matplotlib.figure import Figure
 
 from trainer.features.tasks import FEATURE_INDEX, FEATURES, get_task
 from trainer.loop.experiment import read_jsonl
+from trainer.loop.methods import METHODS
 from trainer.loop.sweep import threshold_label
 
 PHASES = ("policy_learning_s", "query_collection_s", "reward_update_s")
+LINE_STYLES = ("-", "--", ":", "-.")
+
+
+def colour(method: str) -> str:
+    """One colour per method in every figure."""
+    return f"C{list(METHODS).index(method) % 10}" if method in METHODS else "grey"
 
 
 @dataclass
@@ -125,7 +132,13 @@ def figure_ex1a(runs: list[Run], path: Path) -> None:
         for ax, (label, value) in zip(axes, panels, strict=True):
             stats = [_stats([value(r) for r in by_threshold[t]]) for t in thresholds]
             ax.errorbar(
-                thresholds, [s[0] for s in stats], yerr=[s[1] for s in stats], marker="o", capsize=3, label=method
+                thresholds,
+                [s[0] for s in stats],
+                yerr=[s[1] for s in stats],
+                marker="o",
+                capsize=3,
+                label=method,
+                color=colour(method),
             )
             ax.set_ylabel(label)
     axes[2].axhline(0.02, color="red", linestyle="--", linewidth=1)
@@ -142,7 +155,7 @@ def figure_ex1b(runs: list[Run], path: Path) -> None:
     """Learned policies in the plane of the task's first two features, coloured by the queries behind them;
     grey crosses are the archive's seed policies."""
     methods = sorted({r.config["method"] for r in runs})
-    fig = Figure(figsize=(4 * len(methods), 4))
+    fig = Figure(figsize=(4 * len(methods) + 1, 4), layout="constrained")
     axes = fig.subplots(1, len(methods), squeeze=False)
     for ax, method in zip(axes[0], methods, strict=True):
         group = [r for r in runs if r.config["method"] == method]
@@ -182,7 +195,15 @@ def figure_threshold(runs: list[Run], path: Path) -> None:
     for method, by_threshold in _by_method(runs).items():
         thresholds = sorted(by_threshold)
         stats = [_stats([r.convergence_queries for r in by_threshold[t]]) for t in thresholds]
-        ax.errorbar(thresholds, [s[0] for s in stats], yerr=[s[1] for s in stats], marker="o", capsize=3, label=method)
+        ax.errorbar(
+            thresholds,
+            [s[0] for s in stats],
+            yerr=[s[1] for s in stats],
+            marker="o",
+            capsize=3,
+            label=method,
+            color=colour(method),
+        )
     ax.set_xlabel("discriminability threshold (d_disc)")
     ax.set_ylabel("queries to converge (clipped at the budget)")
     ax.legend(fontsize=8)
@@ -217,17 +238,19 @@ def figure_calculation_time(runs: list[Run], path: Path) -> None:
 def figure_d_pref_curve(runs: list[Run], path: Path) -> None:
     fig = Figure(figsize=(6, 4))
     ax = fig.subplots()
-    colours = {}
+    thresholds = sorted({r.config["threshold"] for r in runs})
+    labelled = set()
     for r in runs:
         key = f"{r.config['method']} ({threshold_label(r.config['threshold'])})"
-        line = ax.plot(
+        ax.plot(
             [it["queries"] for it in r.iterations],
             [it["min_d_pref"] for it in r.iterations],
-            color=colours.get(key),
+            color=colour(r.config["method"]),
+            linestyle=LINE_STYLES[thresholds.index(r.config["threshold"]) % len(LINE_STYLES)],
             alpha=0.8,
-            label=None if key in colours else key,
+            label=None if key in labelled else key,
         )
-        colours.setdefault(key, line[0].get_color())
+        labelled.add(key)
     ax.axhline(0.02, color="red", linestyle="--", linewidth=1)
     ax.set_yscale("log")
     ax.set_xlabel("queries")
