@@ -7,7 +7,6 @@ import os
 import signal
 import subprocess
 import sys
-from dataclasses import replace
 
 from sqlalchemy import select
 
@@ -17,7 +16,7 @@ from trainer.features.tasks import TASKS
 from trainer.loop.experiment import ExperimentConfig
 from trainer.rl.config import PRESETS
 from trainer.store.db import Database
-from trainer.store.models import Experiment
+from trainer.store.models import Experiment, experiment_row
 from trainer.store.settings import Settings
 
 
@@ -60,18 +59,8 @@ def default_experiment(settings: Settings, args: argparse.Namespace) -> tuple[in
                 annotator="human" if human else "simulated",
                 threshold="medium" if human else parse_threshold(args.simulated),
             ).validated()
-            row = Experiment(
-                name=f"{args.task} ({'human' if human else f'simulated {cfg.threshold:g}'})",
-                task=cfg.task,
-                method=cfg.method,
-                annotator=cfg.annotator,
-                threshold=cfg.threshold,
-                preset=cfg.preset,
-                seed=cfg.seed,
-                max_queries=cfg.max_queries,
-                config=replace(cfg, poll_interval=1.0).to_dict(),
-                status="running",
-            )
+            label = "human" if human else f"simulated {cfg.threshold:g}"
+            row = experiment_row(cfg, name=f"{args.task} ({label})", status="running")
             s.add(row)
             s.flush()
             return row.id, True

@@ -5,7 +5,6 @@ from __future__ import annotations
 import asyncio
 import json
 from collections.abc import Iterator
-from dataclasses import replace
 
 from fastapi import APIRouter, HTTPException, Query, Request
 from fastapi.responses import FileResponse, StreamingResponse
@@ -14,7 +13,16 @@ from sqlalchemy import case, func, select
 from server.deps import DatabaseDep, Researcher, SessionDep, SettingsDep, get_experiment
 from server.schemas import ExperimentAction, ExperimentCreate, ExperimentOut, PolicyOut, QueryOut
 from trainer.loop.experiment import ExperimentConfig
-from trainer.store.models import QUERY_STATUSES, Annotator, Clip, Experiment, Label, PolicyRecord, QueryRecord
+from trainer.store.models import (
+    QUERY_STATUSES,
+    Annotator,
+    Clip,
+    Experiment,
+    Label,
+    PolicyRecord,
+    QueryRecord,
+    experiment_row,
+)
 
 router = APIRouter(prefix="/api/v1/experiments", tags=["experiments"], dependencies=[Researcher])
 
@@ -68,19 +76,7 @@ def create_experiment(body: ExperimentCreate, session: SessionDep) -> Experiment
         ).validated()
     except ValueError as err:
         raise HTTPException(422, str(err)) from None
-    cfg = replace(cfg, poll_interval=1.0)
-    experiment = Experiment(
-        name=body.name,
-        task=cfg.task,
-        method=cfg.method,
-        annotator=cfg.annotator,
-        threshold=cfg.threshold,
-        preset=cfg.preset,
-        seed=cfg.seed,
-        max_queries=cfg.max_queries,
-        config=cfg.to_dict(),
-        access_code=body.access_code,
-    )
+    experiment = experiment_row(cfg, name=body.name, access_code=body.access_code)
     session.add(experiment)
     session.flush()
     return _out(session, experiment)

@@ -119,6 +119,21 @@ def _by_method(runs: list[Run]) -> dict[str, dict[float, list[Run]]]:
     return out
 
 
+def _errorbar(ax, method: str, by_threshold: dict[float, list[Run]], value) -> None:
+    """Mean and spread over seeds of ``value(run)`` against the threshold, for one method."""
+    thresholds = sorted(by_threshold)
+    stats = [_stats([value(r) for r in by_threshold[t]]) for t in thresholds]
+    ax.errorbar(
+        thresholds,
+        [s[0] for s in stats],
+        yerr=[s[1] for s in stats],
+        marker="o",
+        capsize=3,
+        label=method,
+        color=colour(method),
+    )
+
+
 def figure_ex1a(runs: list[Run], path: Path) -> None:
     fig = Figure(figsize=(6, 8))
     axes = fig.subplots(3, 1, sharex=True)
@@ -128,18 +143,8 @@ def figure_ex1a(runs: list[Run], path: Path) -> None:
         ("min d_pref", lambda r: min(it["d_pref"] for it in r.iterations)),
     )
     for method, by_threshold in _by_method(runs).items():
-        thresholds = sorted(by_threshold)
         for ax, (label, value) in zip(axes, panels, strict=True):
-            stats = [_stats([value(r) for r in by_threshold[t]]) for t in thresholds]
-            ax.errorbar(
-                thresholds,
-                [s[0] for s in stats],
-                yerr=[s[1] for s in stats],
-                marker="o",
-                capsize=3,
-                label=method,
-                color=colour(method),
-            )
+            _errorbar(ax, method, by_threshold, value)
             ax.set_ylabel(label)
     axes[2].axhline(0.02, color="red", linestyle="--", linewidth=1)
     axes[2].set_xlabel("discriminability threshold (d_disc)")
@@ -193,17 +198,7 @@ def figure_threshold(runs: list[Run], path: Path) -> None:
     fig = Figure(figsize=(6, 4))
     ax = fig.subplots()
     for method, by_threshold in _by_method(runs).items():
-        thresholds = sorted(by_threshold)
-        stats = [_stats([r.convergence_queries for r in by_threshold[t]]) for t in thresholds]
-        ax.errorbar(
-            thresholds,
-            [s[0] for s in stats],
-            yerr=[s[1] for s in stats],
-            marker="o",
-            capsize=3,
-            label=method,
-            color=colour(method),
-        )
+        _errorbar(ax, method, by_threshold, lambda r: r.convergence_queries)
     ax.set_xlabel("discriminability threshold (d_disc)")
     ax.set_ylabel("queries to converge (clipped at the budget)")
     ax.legend(fontsize=8)

@@ -157,6 +157,21 @@ class Label(Base):
     query: Mapped[QueryRecord] = relationship(back_populates="label")
 
 
+def experiment_row(cfg, **fields: object) -> Experiment:
+    """The row of a validated ``ExperimentConfig`` (kept whole as JSON), plus name, status or access code."""
+    return Experiment(
+        task=cfg.task,
+        method=cfg.method,
+        annotator=cfg.annotator,
+        threshold=cfg.threshold,
+        preset=cfg.preset,
+        seed=cfg.seed,
+        max_queries=cfg.max_queries,
+        config=cfg.to_dict(),
+        **fields,
+    )
+
+
 def canonical_label(choice: str, left_is_x: bool) -> float:
     """y = P(x preferred over i) from the side the annotator picked."""
     if choice == "cant_decide":
