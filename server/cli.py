@@ -13,7 +13,7 @@ from sqlalchemy import select
 from trainer.annotators import parse_threshold
 from trainer.cli import build_parser, guarded, run_command
 from trainer.features.tasks import TASKS
-from trainer.loop.experiment import ExperimentConfig
+from trainer.loop.config import ExperimentConfig
 from trainer.rl.config import PRESETS
 from trainer.store.db import Database
 from trainer.store.models import Experiment, experiment_row

@@ -23,17 +23,18 @@ from sqlalchemy import or_, select
 
 from trainer.annotators import make_annotator
 from trainer.annotators.base import Query
-from trainer.features.tasks import get_task
+from trainer.features.extractor import policy_features
+from trainer.features.tasks import get_task, named
+from trainer.loop.config import ExperimentConfig
 from trainer.loop.experiment import Experiment as LoopExperiment
-from trainer.loop.experiment import ExperimentConfig
 from trainer.render.video import render_clip
 from trainer.rl.config import get_preset
 from trainer.rl.evaluate import generate_trajectories
 from trainer.rl.rewards import FeatureTargetReward
 from trainer.rl.runner import train_policy
-from trainer.store.annotator import DatabaseAnnotator, named_features
+from trainer.store.annotator import DatabaseAnnotator
 from trainer.store.db import Database
-from trainer.store.labels import lease_query, submit_label
+from trainer.store.labels import get_annotator, lease_query, submit_label
 from trainer.store.models import Clip, Experiment, Iteration, PolicyRecord, QueryRecord, utcnow
 from trainer.store.settings import Settings
 
@@ -103,7 +104,7 @@ class PlatformAnnotator(DatabaseAnnotator):
                     )
                 )
                 if q.label is None:
-                    lease_query(s, q, name, 60.0)
+                    lease_query(q, get_annotator(s, name), 60.0)
                     submit_label(s, q.id, name, choice_for(y, q.left_is_x))
 
     def collect(self) -> dict[int, float]:
@@ -259,7 +260,7 @@ class Worker:
                 kind="reference",
                 iteration=0,
                 checkpoint=f"experiments/{experiment_id}/reference.pt",
-                features=named_features(rollout.features[0]),
+                features=named(policy_features(rollout.features[0])),
             )
             s.add(policy)
             s.flush()

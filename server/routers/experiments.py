@@ -12,7 +12,7 @@ from sqlalchemy import case, func, select
 
 from server.deps import DatabaseDep, Researcher, SessionDep, SettingsDep, get_experiment
 from server.schemas import ExperimentAction, ExperimentCreate, ExperimentOut, PolicyOut, QueryOut
-from trainer.loop.experiment import ExperimentConfig
+from trainer.loop.config import ExperimentConfig
 from trainer.store.models import (
     QUERY_STATUSES,
     Annotator,

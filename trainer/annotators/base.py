@@ -7,6 +7,7 @@ y = 0.5 says "can't decide". A human's answers arrive through the database (issu
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Protocol
@@ -39,14 +40,15 @@ class Annotator(Protocol):
         """Labels that arrived since the last call, by query id; may be empty while answers are pending."""
 
 
-class InstantAnnotator:
+class InstantAnnotator(ABC):
     """Base for annotators that answer every query as soon as it is requested."""
 
     def __init__(self) -> None:
         self._answers: dict[int, float] = {}
 
+    @abstractmethod
     def label(self, query: Query) -> float:
-        raise NotImplementedError
+        """y for one query."""
 
     def request(self, queries: Sequence[Query]) -> None:
         for q in queries:

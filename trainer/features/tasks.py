@@ -39,6 +39,11 @@ FEATURE_LOW = np.array([f.low for f in FEATURES])
 FEATURE_HIGH = np.array([f.high for f in FEATURES])
 
 
+def named(values: np.ndarray) -> dict[str, float | None]:
+    """Six feature values (table units) as {name: value}, rounded for the logs; NaN (unmeasured) as None."""
+    return {n: (None if np.isnan(v) else round(float(v), 4)) for n, v in zip(FEATURE_NAMES, values, strict=True)}
+
+
 def normalise(features: np.ndarray, columns: np.ndarray | None = None) -> np.ndarray:
     """Table units to [0, 1] by the table's min/max (clipped); NaN stays NaN.
 

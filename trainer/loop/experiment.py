@@ -16,20 +16,19 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from trainer.annotators import ANNOTATOR_KINDS, Annotator, Query, make_annotator, parse_threshold
+from trainer.annotators import Annotator, Query, make_annotator
 from trainer.features.extractor import d_pref, policy_features
-from trainer.features.tasks import FEATURE_NAMES, Task, get_task
+from trainer.features.tasks import Task, get_task, named
+from trainer.loop.config import ExperimentConfig, append_jsonl, read_jsonl
 from trainer.loop.methods import Method, get_method
-from trainer.preference.archive import ArchiveEntry, PolicyArchive, write_json_atomic
+from trainer.preference.archive import ArchiveEntry, PolicyArchive, seed_policy, write_json_atomic
 from trainer.preference.discriminator import Discriminator
 from trainer.preference.reward_model import PreferencePairs, PreferenceRewardModel
 from trainer.preference.rewards import CombinedReward, DiscriminabilityReward, DistanceReward
@@ -40,103 +39,9 @@ from trainer.rl.evaluate import Rollout, generate_trajectories
 from trainer.rl.policy import Policy
 from trainer.rl.runner import train_policy
 from trainer.rl.sac import SAC_PRESETS, SACAgent
-from trainer.sim.gait import N_GAIT_ACTIONS
-
-FEATURE_ACTION = {n: k for k, n in enumerate(FEATURE_NAMES)}
-"""Gait action dimension that commands each feature (height, incline, cycle, then the three phase offsets)."""
-SEED_COMMAND_RANGE = 0.8
-"""Seed policies' commands are uniform in +-0.8 of the action range: the extremes trip the controller."""
 
 ProgressFn = Callable[[dict], None]
 """Called with {"phase", "iteration", "queries", ...} as the run moves on (the CLI's bar, the worker's ETA)."""
-
-
-@dataclass(frozen=True)
-class ExperimentConfig:
-    method: str = "dapper"
-    task: str = "posture"
-    annotator: str = "simulated"
-    threshold: float = 0.3
-    """d_disc below which the simulated annotators answer "can't decide" (medium)."""
-    preset: str = "fast"
-    seed: int = 0
-    max_queries: int = 500
-    queries_per_iteration: int = 10
-    """N."""
-    alpha: float = 1e-3
-    beta: float = 0.6
-    seed_policies: int | None = None
-    """Archive seeds for policy-to-policy methods; None: 10 with the gait action space, 0 with raw joints."""
-    convergence: float = 0.02
-    stop_at_convergence: bool = True
-    deadlock_breaker: bool = True
-    """While D has not seen both kinds of label (all "can't decide" so far, or none), DAPPER's R_D falls back to
-    Ours-DM's distance term, the label-free diversity push that broke every deadlock in the cartoon study."""
-    reward_scale: float = 0.15
-    """r is scaled to the stand-in reward's size, which the PPO presets were tuned on. With R_H fitted on 400
-    threshold-0 labels (nearly -d_pref), a fast-preset policy reached d_pref 0.038 at satisfaction 0.95 with
-    0.15, and 0.029 at satisfaction 0.75 with 0.3: larger rewards outweigh the constraint multipliers."""
-    rd_partners: int = 24
-    """R_D averages D over at most this many archived policies (a seeded subset per iteration): D runs for
-    every environment and step against each of them, about 0.1 ms per partner and step on 2 cores."""
-    ppo_iterations: int | None = None
-    """J override, e.g. the baseline's J in {300, 30, 10} of the calculation-time study."""
-    nthread: int | None = None
-    poll_interval: float = 1.0
-    """Seconds between checks for labels of an annotator that answers later (a human through the database)."""
-
-    RESUMABLE = ("max_queries", "stop_at_convergence", "nthread", "poll_interval")
-    """Fields a resumed run may change."""
-
-    def validated(self) -> ExperimentConfig:
-        """Check every choice (a ValueError naming the bad field and the choices) and resolve defaults."""
-        get_method(self.method)
-        get_task(self.task)
-        ppo = get_preset(self.preset)
-        if self.annotator not in (*ANNOTATOR_KINDS, "human"):
-            raise ValueError(
-                f"unknown annotator {self.annotator!r}; choose one of: {', '.join(ANNOTATOR_KINDS)}, human"
-            )
-        threshold = parse_threshold(self.threshold)
-        for name in ("max_queries", "queries_per_iteration"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
-        if not 0.0 <= self.beta <= 1.0:
-            raise ValueError(f"beta must be in [0, 1], got {self.beta}")
-        seeds = self.seed_policies
-        if seeds is None:
-            seeds = 10 if ppo.action_space == "gait" else 0
-        if seeds and ppo.action_space != "gait":
-            raise ValueError("seed_policies needs the gait action space (they are fixed gait commands); use 0")
-        return replace(self, threshold=threshold, seed_policies=seeds)
-
-    def to_dict(self) -> dict:
-        return {f.name: getattr(self, f.name) for f in fields(self)}
-
-
-def _append_jsonl(path: Path, rows: list[dict]) -> None:
-    with path.open("a") as fh:
-        for row in rows:
-            fh.write(json.dumps(row) + "\n")
-        fh.flush()
-        os.fsync(fh.fileno())
-
-
-def read_jsonl(path: Path) -> list[dict]:
-    """The complete lines of a JSONL file (a line cut short by a crash is dropped)."""
-    if not path.exists():
-        return []
-    rows = []
-    for line in path.read_text().splitlines():
-        try:
-            rows.append(json.loads(line))
-        except json.JSONDecodeError:
-            break
-    return rows
-
-
-def _named(features: np.ndarray) -> dict[str, float | None]:
-    return {n: (None if np.isnan(v) else round(float(v), 4)) for n, v in zip(FEATURE_NAMES, features, strict=True)}
 
 
 class Experiment:
@@ -246,16 +151,12 @@ class Experiment:
         seeds = self.archive.ids("seed")
         if len(seeds) >= self.cfg.seed_policies:
             return
-        dims = [FEATURE_ACTION[n] for n in self.task.feature_names]
         for k in range(len(seeds), self.cfg.seed_policies):
             self.progress({"phase": "seeding archive", "iteration": 0, "step": k, "steps": self.cfg.seed_policies})
-            rng = np.random.default_rng(self._seed("seed-policy", k))
-            action = np.zeros(N_GAIT_ACTIONS)
-            action[dims] = rng.uniform(-SEED_COMMAND_RANGE, SEED_COMMAND_RANGE, len(dims))
-            policy = Policy.constant(action, {"kind": "seed", "action": action.tolist()})
+            policy = seed_policy(self.task, np.random.default_rng(self._seed("seed-policy", k)))
             rollout = generate_trajectories(policy, self.ppo, self.ppo.eval_episodes, self._seed("seed-rollout", k))
             f_pi = np.nanmean(rollout.episode_features, axis=0)
-            entry = ArchiveEntry(f"seed-{k:02d}", "seed", 0, _named(f_pi), float(d_pref(f_pi, self.task)))
+            entry = ArchiveEntry(f"seed-{k:02d}", "seed", 0, named(f_pi), float(d_pref(f_pi, self.task)))
             self.archive.add(entry, policy, rollout)
 
     def _labelled_pairs(self, upto: int) -> PreferencePairs:
@@ -417,7 +318,7 @@ class Experiment:
         evaluation, bank, f_pi = self._evaluate(i, policy)
         current = f"it-{i:04d}"
         error = float(d_pref(f_pi, self.task))
-        self.archive.add(ArchiveEntry(current, "learned", i, _named(f_pi), error), policy, bank)
+        self.archive.add(ArchiveEntry(current, "learned", i, named(f_pi), error), policy, bank)
         t1 = time.perf_counter()
 
         self.progress({"phase": "query collection", "iteration": i, "queries": self.total_queries})
@@ -435,8 +336,8 @@ class Experiment:
                     "episode_x": q.episode_x,
                     "policy_i": q.policy_i,
                     "episode_i": q.episode_i,
-                    "features_x": _named(fx),
-                    "features_i": _named(fi),
+                    "features_x": named(fx),
+                    "features_i": named(fi),
                     "d_pref_x": float(d_pref(fx, self.task)),
                     "d_pref_i": float(d_pref(fi, self.task)),
                     "y": answers[q.query_id],
@@ -462,7 +363,7 @@ class Experiment:
             "discriminable_rate_cumulative": float(np.mean([y != 0.5 for y in all_labels])) if all_labels else None,
             "d_pref": error,
             "min_d_pref": min(previous_min, error),
-            "features": _named(f_pi),
+            "features": named(f_pi),
             "constraint_satisfaction": float(within.mean()),
             "fall_rate": float(evaluation.fell.mean()),
             "diversity_reward": diversity_kind,
@@ -474,8 +375,8 @@ class Experiment:
             **sample_info,
             **fit_stats,
         }
-        _append_jsonl(self.out / "queries.jsonl", rows)
-        _append_jsonl(self.out / "iterations.jsonl", [line])
+        append_jsonl(self.out / "queries.jsonl", rows)
+        append_jsonl(self.out / "iterations.jsonl", [line])
         self.iterations.append(line)
         write_json_atomic(self.out / "summary.json", self._summary(line["wall_s"]))
         self.progress(
@@ -494,4 +395,4 @@ def run_experiment(cfg: ExperimentConfig, out: Path | str, progress: ProgressFn 
     return Experiment(cfg, out, progress=progress).run()
 
 
-__all__ = ["Experiment", "ExperimentConfig", "read_jsonl", "run_experiment"]
+__all__ = ["Experiment", "run_experiment"]

@@ -18,7 +18,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from trainer.features.tasks import FEATURE_INDEX, FEATURES, get_task
-from trainer.loop.experiment import read_jsonl
+from trainer.loop.config import read_jsonl
 from trainer.loop.methods import METHODS
 from trainer.loop.sweep import threshold_label
 

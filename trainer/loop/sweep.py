@@ -17,7 +17,8 @@ from pathlib import Path
 from tqdm import tqdm
 
 from trainer.annotators import THRESHOLDS
-from trainer.loop.experiment import ExperimentConfig, run_experiment
+from trainer.loop.config import ExperimentConfig
+from trainer.loop.experiment import run_experiment
 
 
 @dataclass(frozen=True)

@@ -15,8 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
+from trainer.features.tasks import FEATURE_NAMES, Task
 from trainer.rl.evaluate import Rollout
 from trainer.rl.policy import Policy
+from trainer.sim.gait import N_GAIT_ACTIONS
 
 
 @dataclass
@@ -29,6 +31,20 @@ class ArchiveEntry:
     """f(pi): the mean over its bank's episodes, table units."""
     d_pref: float | None = None
     """Its error to the task's f* when the run knows f* (simulated annotators), else None."""
+
+
+FEATURE_ACTION = {n: k for k, n in enumerate(FEATURE_NAMES)}
+"""Gait action dimension that commands each feature (height, incline, cycle, then the three phase offsets)."""
+SEED_COMMAND_RANGE = 0.8
+"""Seed policies' commands are uniform in +-0.8 of the action range: the extremes trip the controller."""
+
+
+def seed_policy(task: Task, rng: np.random.Generator) -> Policy:
+    """A fixed gait command drawn uniformly on the task's features: a partner for the first queries."""
+    dims = [FEATURE_ACTION[n] for n in task.feature_names]
+    action = np.zeros(N_GAIT_ACTIONS)
+    action[dims] = rng.uniform(-SEED_COMMAND_RANGE, SEED_COMMAND_RANGE, len(dims))
+    return Policy.constant(action, {"kind": "seed", "action": action.tolist()})
 
 
 def write_json_atomic(path: Path, payload: object) -> None:
@@ -82,11 +98,13 @@ class PolicyArchive:
         if policy_id not in self._banks:
             with np.load(self.root / f"{policy_id}.npz") as data:
                 self._banks[policy_id] = {k: data[k] for k in data.files}
+            # Queries, R_H and D read single episodes of it over and over; convert once.
+            self._banks[policy_id]["features64"] = self._banks[policy_id]["features"].astype(np.float64)
         return self._banks[policy_id]
 
     def features(self, policy_id: str) -> np.ndarray:
         """(episodes, T, 6) per-step features of the entry's bank; float64 with NaN where unmeasured."""
-        return self.bank(policy_id)["features"].astype(np.float64)
+        return self.bank(policy_id)["features64"]
 
     def policy(self, policy_id: str) -> Policy:
         return Policy.load(self.root / f"{policy_id}.pt")

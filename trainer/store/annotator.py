@@ -10,14 +10,9 @@ from sqlalchemy import select
 
 from trainer.annotators.base import Query
 from trainer.features.extractor import policy_features
-from trainer.features.tasks import FEATURE_NAMES
+from trainer.features.tasks import named
 from trainer.store.db import Database
-from trainer.store.models import Clip, Label, PolicyRecord, QueryRecord, utcnow
-
-
-def named_features(features: np.ndarray) -> dict[str, float | None]:
-    f = policy_features(features)
-    return {n: (None if np.isnan(v) else round(float(v), 4)) for n, v in zip(FEATURE_NAMES, f, strict=True)}
+from trainer.store.models import Clip, Label, PolicyRecord, QueryRecord, as_utc, utcnow
 
 
 class DatabaseAnnotator:
@@ -112,8 +107,8 @@ class DatabaseAnnotator:
                         clip_x_id=self._clip_id(s, px, q.episode_x, path_x),
                         clip_i_id=self._clip_id(s, pi, q.episode_i, path_i),
                         left_is_x=bool(self.rng.random() < 0.5),
-                        features_x=named_features(q.features_x),
-                        features_i=named_features(q.features_i),
+                        features_x=named(policy_features(q.features_x)),
+                        features_i=named(policy_features(q.features_i)),
                     )
                 )
         self._outstanding = [q.query_id for q in queries]
@@ -131,9 +126,7 @@ class DatabaseAnnotator:
             ).all()
             if len(rows) < len(self._outstanding) or any(label is None for _, label in rows):
                 return {}
-            newest = max(label.created_at for _, label in rows)
-            if newest.tzinfo is None:
-                newest = newest.replace(tzinfo=utcnow().tzinfo)
+            newest = as_utc(max(label.created_at for _, label in rows))
             if utcnow() - newest < timedelta(seconds=self.undo_grace_s):
                 return {}
             for query, _ in rows:

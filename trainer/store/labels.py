@@ -13,7 +13,7 @@ from datetime import datetime, timedelta
 from sqlalchemy import or_, select
 from sqlalchemy.orm import Session
 
-from trainer.store.models import CHOICES, Annotator, Label, QueryRecord, canonical_label, utcnow
+from trainer.store.models import CHOICES, Annotator, Label, QueryRecord, as_utc, canonical_label, utcnow
 
 
 class StoreError(Exception):
@@ -23,11 +23,6 @@ class StoreError(Exception):
         super().__init__(message)
         self.status = status
         self.message = message
-
-
-def _aware(t: datetime | None) -> datetime | None:
-    """SQLite hands datetimes back without their zone; every stored time is UTC."""
-    return t if t is None or t.tzinfo else t.replace(tzinfo=utcnow().tzinfo)
 
 
 def get_annotator(session: Session, name: str) -> Annotator:
@@ -58,7 +53,7 @@ def lease_next_query(
         )
         .order_by(QueryRecord.id)
     )
-    if mine is not None and _aware(mine.lease_expires_at) > now:
+    if mine is not None and as_utc(mine.lease_expires_at) > now:
         mine.lease_expires_at = now + timedelta(seconds=lease_seconds)
         return mine
     free = session.scalar(
@@ -76,15 +71,14 @@ def lease_next_query(
     )
     if free is None:
         return None
-    return lease_query(session, free, annotator.name, lease_seconds, now)
+    return lease_query(free, annotator, lease_seconds, now)
 
 
 def lease_query(
-    session: Session, query: QueryRecord, annotator_name: str, lease_seconds: float, now: datetime | None = None
+    query: QueryRecord, annotator: Annotator, lease_seconds: float, now: datetime | None = None
 ) -> QueryRecord:
     """Lease this query to the annotator (the caller has checked that it is free)."""
     now = now or utcnow()
-    annotator = get_annotator(session, annotator_name)
     query.status, query.leased_to, query.leased_at = "leased", annotator.id, now
     query.lease_expires_at = now + timedelta(seconds=lease_seconds)
     return query
@@ -113,7 +107,7 @@ def submit_label(
         raise StoreError(409, f"query {query_id} already has a different answer")
     if query.status != "leased" or query.leased_to != annotator.id:
         raise StoreError(409, f"query {query_id} is not leased to {annotator.name!r}; ask for the next query first")
-    leased_at = _aware(query.leased_at)
+    leased_at = as_utc(query.leased_at)
     label = Label(
         query_id=query.id,
         annotator_id=annotator.id,

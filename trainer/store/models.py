@@ -16,6 +16,11 @@ def utcnow() -> datetime:
     return datetime.now(UTC)
 
 
+def as_utc(t: datetime | None) -> datetime | None:
+    """SQLite hands datetimes back without their zone; every stored time is UTC."""
+    return t if t is None or t.tzinfo else t.replace(tzinfo=UTC)
+
+
 class Base(DeclarativeBase):
     pass
 

@@ -1,0 +1,97 @@
+"""The configuration of one run and the JSONL logs it writes (``iterations.jsonl``, ``queries.jsonl``)."""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, fields, replace
+from pathlib import Path
+
+from trainer.annotators import ANNOTATOR_KINDS, parse_threshold
+from trainer.features.tasks import get_task
+from trainer.loop.methods import get_method
+from trainer.rl.config import get_preset
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    method: str = "dapper"
+    task: str = "posture"
+    annotator: str = "simulated"
+    threshold: float = 0.3
+    """d_disc below which the simulated annotators answer "can't decide" (medium)."""
+    preset: str = "fast"
+    seed: int = 0
+    max_queries: int = 500
+    queries_per_iteration: int = 10
+    """N."""
+    alpha: float = 1e-3
+    beta: float = 0.6
+    seed_policies: int | None = None
+    """Archive seeds for policy-to-policy methods; None: 10 with the gait action space, 0 with raw joints."""
+    convergence: float = 0.02
+    stop_at_convergence: bool = True
+    deadlock_breaker: bool = True
+    """While D has not seen both kinds of label (all "can't decide" so far, or none), DAPPER's R_D falls back to
+    Ours-DM's distance term, the label-free diversity push that broke every deadlock in the cartoon study."""
+    reward_scale: float = 0.15
+    """r is scaled to the stand-in reward's size, which the PPO presets were tuned on. With R_H fitted on 400
+    threshold-0 labels (nearly -d_pref), a fast-preset policy reached d_pref 0.038 at satisfaction 0.95 with
+    0.15, and 0.029 at satisfaction 0.75 with 0.3: larger rewards outweigh the constraint multipliers."""
+    rd_partners: int = 24
+    """R_D averages D over at most this many archived policies (a seeded subset per iteration): D runs for
+    every environment and step against each of them, about 0.1 ms per partner and step on 2 cores."""
+    ppo_iterations: int | None = None
+    """J override, e.g. the baseline's J in {300, 30, 10} of the calculation-time study."""
+    nthread: int | None = None
+    poll_interval: float = 1.0
+    """Seconds between checks for labels of an annotator that answers later (a human through the database)."""
+
+    RESUMABLE = ("max_queries", "stop_at_convergence", "nthread", "poll_interval")
+    """Fields a resumed run may change."""
+
+    def validated(self) -> ExperimentConfig:
+        """Check every choice (a ValueError naming the bad field and the choices) and resolve defaults."""
+        get_method(self.method)
+        get_task(self.task)
+        ppo = get_preset(self.preset)
+        if self.annotator not in (*ANNOTATOR_KINDS, "human"):
+            raise ValueError(
+                f"unknown annotator {self.annotator!r}; choose one of: {', '.join(ANNOTATOR_KINDS)}, human"
+            )
+        threshold = parse_threshold(self.threshold)
+        for name in ("max_queries", "queries_per_iteration"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
+        if not 0.0 <= self.beta <= 1.0:
+            raise ValueError(f"beta must be in [0, 1], got {self.beta}")
+        seeds = self.seed_policies
+        if seeds is None:
+            seeds = 10 if ppo.action_space == "gait" else 0
+        if seeds and ppo.action_space != "gait":
+            raise ValueError("seed_policies needs the gait action space (they are fixed gait commands); use 0")
+        return replace(self, threshold=threshold, seed_policies=seeds)
+
+    def to_dict(self) -> dict:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+def append_jsonl(path: Path, rows: list[dict]) -> None:
+    with path.open("a") as fh:
+        for row in rows:
+            fh.write(json.dumps(row) + "\n")
+        fh.flush()
+        os.fsync(fh.fileno())
+
+
+def read_jsonl(path: Path) -> list[dict]:
+    """The complete lines of a JSONL file (a line cut short by a crash is dropped)."""
+    if not path.exists():
+        return []
+    rows = []
+    for line in path.read_text().splitlines():
+        try:
+            rows.append(json.loads(line))
+        except json.JSONDecodeError:
+            break
+    return rows
