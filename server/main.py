@@ -7,9 +7,12 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI, HTTPException, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from fastapi.staticfiles import StaticFiles
+
+from labeling_ui import STATIC
 
 from server.auth import ensure_token
-from server.routers import annotate, experiments, media
+from server.routers import annotate, experiments, media, pages
 from trainer.store.db import Database
 from trainer.store.settings import Settings
 
@@ -59,4 +62,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(experiments.router)
     app.include_router(annotate.router)
     app.include_router(media.router)
+    app.include_router(pages.router)
+    app.mount("/static", StaticFiles(directory=STATIC), name="static")
     return app

@@ -74,6 +74,8 @@ class QueryOut(BaseModel):
     y: float | None = None
     choice: str | None = None
     annotator: str | None = None
+    clip_x_url: str | None = None
+    clip_i_url: str | None = None
 
 
 class NextQuery(BaseModel):

@@ -55,6 +55,12 @@ def build_parser() -> tuple[argparse.ArgumentParser, argparse._SubParsersAction]
     report.add_argument("--out", type=Path, default=None, help="where to write (default: the first directory)")
     worker = sub.add_parser("worker", help="run the experiments of the database (DAPPER_DATABASE_URL)")
     worker.add_argument("--once", action="store_true", help="return when no experiment is waiting")
+    view = sub.add_parser("view", help="replay a policy's episode in 3D in the browser (viser), until Ctrl-C")
+    view.add_argument("--experiment", type=int, required=True, help="experiment id")
+    view.add_argument("--policy", type=int, required=True, help="policy id, as /api/v1/experiments/ID/policies lists")
+    view.add_argument("--episode", type=int, default=0, help="episode of the policy's trajectory bank (default 0)")
+    view.add_argument("--host", default="127.0.0.1")
+    view.add_argument("--port", type=int, default=8080, help="default 8080; 0 picks a free port, a busy one the next")
     return parser, sub
 
 
@@ -133,6 +139,10 @@ def run_command(args: argparse.Namespace) -> None:
         worker = Worker()
         print(f"dapper worker {worker.id} on {worker.settings.url}", file=sys.stderr)
         worker.run_forever(once=args.once)
+    elif args.command == "view":
+        from trainer.viewer import view
+
+        view(args.experiment, args.policy, args.episode, args.host, args.port)
 
 
 def guarded(action, args: argparse.Namespace) -> int:

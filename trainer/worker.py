@@ -196,7 +196,8 @@ class Worker:
                 progress = event["step"] / event["steps"]
                 elapsed = time.monotonic() - self._phase_started[1]
                 eta = elapsed / max(progress, 1e-6) * (1 - progress) if phase == self._phase_started[0] else None
-            if phase == "iteration done":
+            if phase in ("query collection", "iteration done"):
+                # Policies reach the database with their features before their clips are shown, not after.
                 self.sync(experiment_id, loop)
             self.report(experiment_id, phase, progress, eta, event.get("iteration"), force=phase == "iteration done")
 

@@ -3,13 +3,17 @@ code when it has one; never the researcher's token."""
 
 from __future__ import annotations
 
-from fastapi import APIRouter, HTTPException, Query, Response
-from sqlalchemy import func, select
+from datetime import datetime
 
-from server.deps import SessionDep, SettingsDep, get_experiment
+from fastapi import APIRouter, HTTPException, Query, Request, Response
+from fastapi.responses import StreamingResponse
+from sqlalchemy import func, or_, select
+
+from server.deps import DatabaseDep, SessionDep, SettingsDep, get_experiment
+from server.live import event_stream, progress_payload
 from server.schemas import LabelIn, LabelOut, NextQuery
 from trainer.store.labels import StoreError, lease_next_query, submit_label, undo_label
-from trainer.store.models import Clip, Experiment, Label, QueryRecord
+from trainer.store.models import Clip, Experiment, Label, QueryRecord, utcnow
 
 router = APIRouter(prefix="/api/v1", tags=["annotation"])
 
@@ -22,10 +26,16 @@ UNAVAILABLE = {
 }
 
 
-def open_experiment(session, experiment_id: int, code: str | None) -> Experiment:
+def visible_experiment(session, experiment_id: int, code: str | None) -> Experiment:
+    """The experiment, if this annotator may see it: its access code, when it has one, must match."""
     experiment = get_experiment(session, experiment_id)
     if experiment.access_code and code != experiment.access_code:
         raise HTTPException(403, "this experiment needs its access code")
+    return experiment
+
+
+def open_experiment(session, experiment_id: int, code: str | None) -> Experiment:
+    experiment = visible_experiment(session, experiment_id, code)
     if experiment.status != "running":
         raise HTTPException(409, UNAVAILABLE[experiment.status])
     return experiment
@@ -123,3 +133,46 @@ def undo(
     except StoreError as err:
         raise HTTPException(err.status, err.message) from None
     return {"query_id": query_id, "undone": True}
+
+
+def annotation_state(session, experiment: Experiment, now: datetime | None = None) -> dict:
+    """What an annotator's page shows around the clips: the trainer's phase and ETA while nothing is waiting,
+    why nothing can be answered, and how many queries are free to take."""
+    now = now or utcnow()
+    free = select(func.count(QueryRecord.id)).where(
+        QueryRecord.experiment_id == experiment.id,
+        or_(
+            QueryRecord.status == "pending",
+            (QueryRecord.status == "leased") & (QueryRecord.lease_expires_at <= now),
+        ),
+    )
+    answered = (
+        select(func.count(Label.id))
+        .join(QueryRecord, QueryRecord.id == Label.query_id)
+        .where(QueryRecord.experiment_id == experiment.id)
+    )
+    return {
+        **progress_payload(experiment),
+        "name": experiment.name,
+        "task": experiment.task,
+        "status_text": UNAVAILABLE.get(experiment.status),
+        "available": session.scalar(free),
+        "answered_total": session.scalar(answered),
+        "max_queries": experiment.max_queries,
+    }
+
+
+@router.get("/experiments/{experiment_id}/annotation")
+def annotation(experiment_id: int, session: SessionDep, code: str | None = None) -> dict:
+    """The state an annotator's page needs; answers in every experiment status, unlike queries/next."""
+    return annotation_state(session, visible_experiment(session, experiment_id, code))
+
+
+@router.get("/experiments/{experiment_id}/annotation/events")
+def annotation_events(
+    experiment_id: int, request: Request, db: DatabaseDep, code: str | None = None
+) -> StreamingResponse:
+    """Server-sent events of the annotation state whenever it changes: the waiting screen's live feed."""
+    with db.session() as s:
+        visible_experiment(s, experiment_id, code)
+    return event_stream(request, db, experiment_id, annotation_state)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import asyncio
 import json
 from collections.abc import Iterator
 
@@ -11,6 +10,7 @@ from fastapi.responses import FileResponse, StreamingResponse
 from sqlalchemy import case, func, select
 
 from server.deps import DatabaseDep, Researcher, SessionDep, SettingsDep, get_experiment
+from server.live import event_stream, progress_payload
 from server.schemas import ExperimentAction, ExperimentCreate, ExperimentOut, PolicyOut, QueryOut
 from trainer.loop.config import ExperimentConfig
 from trainer.store.models import (
@@ -133,7 +133,7 @@ def download_checkpoint(experiment_id: int, policy_id: int, session: SessionDep,
     return FileResponse(path, media_type="application/octet-stream", filename=f"{policy.key}.pt")
 
 
-def query_out(q: QueryRecord, keys: dict[int, str], names: dict[int, str]) -> QueryOut:
+def query_out(q: QueryRecord, keys: dict[int, str], names: dict[int, str], clips: dict[int, str]) -> QueryOut:
     label = q.label
     return QueryOut(
         id=q.id,
@@ -149,6 +149,8 @@ def query_out(q: QueryRecord, keys: dict[int, str], names: dict[int, str]) -> Qu
         y=label.y if label else None,
         choice=label.choice if label else None,
         annotator=names.get(label.annotator_id) if label else None,
+        clip_x_url=f"/media/{clips[q.clip_x_id]}" if q.clip_x_id in clips else None,
+        clip_i_url=f"/media/{clips[q.clip_i_id]}" if q.clip_i_id in clips else None,
     )
 
 
@@ -159,11 +161,12 @@ def _queries(session, experiment_id: int, status: str | None) -> Iterator[QueryO
         ).all()
     )
     names = dict(session.execute(select(Annotator.id, Annotator.name)).all())
+    clips = dict(session.execute(select(Clip.id, Clip.path).where(Clip.experiment_id == experiment_id)).all())
     stmt = select(QueryRecord).where(QueryRecord.experiment_id == experiment_id).order_by(QueryRecord.id)
     if status is not None:
         stmt = stmt.where(QueryRecord.status == status)
     for q in session.scalars(stmt):
-        yield query_out(q, keys, names)
+        yield query_out(q, keys, names, clips)
 
 
 @router.get("/{experiment_id}/queries", response_model=list[QueryOut])
@@ -187,40 +190,17 @@ def export(experiment_id: int, session: SessionDep) -> StreamingResponse:
     )
 
 
-def progress_payload(experiment: Experiment) -> dict:
-    return {
-        "id": experiment.id,
-        "status": experiment.status,
-        "phase": experiment.phase,
-        "progress": experiment.progress,
-        "eta_s": experiment.eta_s,
-        "iteration": experiment.iteration,
-        "message": experiment.message,
-    }
-
-
 @router.get("/{experiment_id}/progress")
 def progress(experiment_id: int, session: SessionDep) -> dict:
     return progress_payload(get_experiment(session, experiment_id))
 
 
 @router.get("/{experiment_id}/events")
-async def events(experiment_id: int, request: Request, db: DatabaseDep) -> StreamingResponse:
+def events(experiment_id: int, request: Request, db: DatabaseDep) -> StreamingResponse:
     """Server-sent events: the progress object whenever it changes (checked every second)."""
     with db.session() as s:
         get_experiment(s, experiment_id)
-
-    async def stream():
-        last = None
-        while not await request.is_disconnected():
-            with db.session() as s:
-                payload = json.dumps(progress_payload(s.get(Experiment, experiment_id)))
-            if payload != last:
-                yield f"data: {payload}\n\n"
-                last = payload
-            await asyncio.sleep(1.0)
-
-    return StreamingResponse(stream(), media_type="text/event-stream")
+    return event_stream(request, db, experiment_id, lambda _s, e: progress_payload(e))
 
 
 REFERENCE_LIMIT = 50 * 1024 * 1024

@@ -1,0 +1,228 @@
+"use strict";
+/* The researcher's dashboard: state and controls, plots that follow the iterations, clips, queries, policies. */
+(() => {
+  const $ = (id) => document.getElementById(id);
+  const EID = Number($("dashboard").dataset.experiment);
+  const api = `/api/v1/experiments/${EID}`;
+  const CATALOGUE = JSON.parse($("catalogue").textContent);
+  const ALLOWED = {
+    start: ["created"],
+    pause: ["running"],
+    resume: ["paused", "failed"],
+    stop: ["created", "running", "paused"],
+  };
+  let experiment = null;
+  let seen = null; // what the plots were drawn from: iterations, labels, status
+
+  function cell(row, text) {
+    const td = document.createElement("td");
+    td.textContent = text;
+    row.append(td);
+    return td;
+  }
+
+  function featureText(features, names) {
+    return names.map((n) => `${n} ${dapper.num(features[n], 2)}`).join(", ");
+  }
+
+  function renderOverview(e) {
+    $("exp-name").textContent = e.name || `Experiment ${e.id}`;
+    $("exp-status").textContent = e.status;
+    $("exp-status").className = `status ${e.status}`;
+    const m = e.metrics;
+    const facts = {
+      task: e.task,
+      method: e.method,
+      annotator: e.annotator === "human" ? "human" : `${e.annotator} (threshold ${e.threshold})`,
+      preset: e.preset,
+      seed: e.seed,
+      labels: `${m.labels} of ${e.max_queries} (${m.pending} waiting)`,
+      iterations: m.iterations,
+      "d_pref (latest / min)": `${dapper.num(m.d_pref)} / ${dapper.num(m.min_d_pref)}`,
+      "discrimination rate": dapper.num(m.discriminable_rate, 2),
+    };
+    $("facts").replaceChildren(
+      ...Object.entries(facts).flatMap(([k, v]) => {
+        const dt = document.createElement("dt");
+        const dd = document.createElement("dd");
+        dt.textContent = k;
+        dd.textContent = String(v);
+        return [dt, dd];
+      }),
+    );
+    $("exp-phase").textContent = e.phase || "—";
+    $("exp-percent").textContent = dapper.percent(e.progress);
+    $("exp-fill").style.width = dapper.percent(e.progress).replace(" ", "");
+    $("exp-eta").textContent = dapper.duration(e.eta_s);
+    $("exp-message").textContent = e.message || "";
+    for (const b of document.querySelectorAll("[data-action]")) b.disabled = !ALLOWED[b.dataset.action].includes(e.status);
+  }
+
+  function drawCurves(iterations) {
+    const line = (key) => iterations.map((it) => ({ x: it.queries, y: it[key], title: `iteration ${it.iteration}` }));
+    plots.chart($("plot-dpref"), {
+      title: "d_pref against queries",
+      x: { label: "queries", min: 0 },
+      y: { label: "d_pref", min: 0 },
+      series: [
+        { name: "d_pref", color: "#2358c4", kind: "line", points: line("d_pref") },
+        { name: "min d_pref", color: "#e67e22", kind: "line", dash: "4 3", points: line("min_d_pref") },
+      ],
+      hlines: [{ at: CATALOGUE.convergence, label: `converged < ${CATALOGUE.convergence}` }],
+    });
+    plots.chart($("plot-disc"), {
+      title: "discrimination rate",
+      x: { label: "queries", min: 0 },
+      y: { label: "discriminable labels", min: 0, max: 1 },
+      series: [
+        { name: "per iteration", color: "#1f8a4c", kind: "line", points: line("discriminable_rate") },
+        { name: "cumulative", color: "#8e44ad", kind: "line", dash: "4 3",
+          points: line("discriminable_rate_cumulative") },
+      ],
+    });
+  }
+
+  function drawFeatures(policies, task) {
+    const targets = CATALOGUE.tasks[task];
+    const names = Object.keys(targets);
+    const [a, b] = names.length > 1 ? names : [names[0], names[0]];
+    const fa = CATALOGUE.features[a];
+    const fb = CATALOGUE.features[b];
+    const last = Math.max(1, ...policies.map((p) => p.iteration));
+    const point = (p, color) => ({
+      x: p.features[a],
+      y: p.features[b],
+      color,
+      title: `${p.key}: ${featureText(p.features, names)}`,
+    });
+    plots.chart($("plot-features"), {
+      title: "policies in the feature plane",
+      x: { label: `${a} [${fa.unit}]`, min: fa.low, max: fa.high },
+      y: { label: `${b} [${fb.unit}]`, min: fb.low, max: fb.high },
+      series: [
+        { name: "seed", color: "#888", kind: "cross", points: policies.filter((p) => p.kind === "seed").map((p) => point(p)) },
+        { name: "reference", color: "#c0392b", kind: "cross",
+          points: policies.filter((p) => p.kind === "reference").map((p) => point(p)) },
+        { name: "learned", color: plots.ramp(1), kind: "dots",
+          points: policies.filter((p) => p.kind === "learned").map((p) => point(p, plots.ramp(p.iteration / last))) },
+      ],
+      vlines: [{ at: targets[a], label: "f*" }],
+      hlines: [{ at: targets[b] }],
+    });
+  }
+
+  function drawQueries(queries, names) {
+    const body = $("queries").querySelector("tbody");
+    body.replaceChildren(
+      ...queries.slice(-30).reverse().map((q) => {
+        const row = document.createElement("tr");
+        cell(row, q.id);
+        cell(row, q.iteration);
+        cell(row, `${q.policy_x}: ${featureText(q.features_x, names)}`);
+        cell(row, `${q.policy_i}: ${featureText(q.features_i, names)}`);
+        cell(row, q.status);
+        cell(row, q.y === null ? "—" : q.y);
+        cell(row, q.annotator || "—");
+        return row;
+      }),
+    );
+    const latest = [...queries].reverse().find((q) => q.clip_x_url && q.clip_i_url);
+    if (!latest) return;
+    const box = document.createElement("div");
+    box.className = "clips-row";
+    for (const [key, url, features] of [
+      [latest.policy_x, latest.clip_x_url, latest.features_x],
+      [latest.policy_i, latest.clip_i_url, latest.features_i],
+    ]) {
+      const figure = document.createElement("figure");
+      figure.className = "clip";
+      const video = document.createElement("video");
+      Object.assign(video, { src: url, muted: true, loop: true, autoplay: true, playsInline: true, controls: true });
+      const caption = document.createElement("figcaption");
+      caption.textContent = `${key}: ${featureText(features, names)}`;
+      figure.append(video, caption);
+      box.append(figure);
+    }
+    const note = document.createElement("p");
+    note.className = "muted";
+    note.textContent = `Query ${latest.id} (iteration ${latest.iteration}), ${latest.status}` +
+      (latest.y === null ? "" : `, y = ${latest.y}`);
+    $("latest").replaceChildren(box, note);
+  }
+
+  function drawPolicies(policies, names) {
+    const body = $("policies").querySelector("tbody");
+    body.replaceChildren(
+      ...policies.map((p) => {
+        const row = document.createElement("tr");
+        cell(row, p.id);
+        cell(row, p.key);
+        cell(row, p.kind);
+        cell(row, p.iteration);
+        cell(row, dapper.num(p.d_pref));
+        cell(row, featureText(p.features, names));
+        const actions = cell(row, "");
+        const get = document.createElement("button");
+        get.className = "link";
+        get.textContent = "checkpoint";
+        get.addEventListener("click", () => dapper.download(p.checkpoint_url, `${p.key}.pt`).catch(showError));
+        const view = document.createElement("button");
+        view.className = "link";
+        view.textContent = "3D view";
+        view.addEventListener("click", () => {
+          $("view-command").textContent = `dapper view --experiment ${EID} --policy ${p.id}`;
+          $("view-command").scrollIntoView({ block: "center" });
+        });
+        actions.append(get, " · ", view);
+        return row;
+      }),
+    );
+  }
+
+  function showError(err) {
+    $("exp-error").textContent = err instanceof Error ? err.message : String(err);
+  }
+
+  async function get(url) {
+    const r = await dapper.researcher("GET", url);
+    if (r.status !== 200) throw new Error(dapper.detail(r));
+    return r.data;
+  }
+
+  async function refresh() {
+    try {
+      experiment = await get(api);
+      $("exp-error").textContent = "";
+      renderOverview(experiment);
+      const key = `${experiment.metrics.iterations}/${experiment.metrics.labels}/${experiment.metrics.pending}`;
+      if (key === seen) return;
+      const [iterations, policies, queries] = await Promise.all([
+        get(`${api}/iterations`),
+        get(`${api}/policies`),
+        get(`${api}/queries`),
+      ]);
+      const names = Object.keys(CATALOGUE.tasks[experiment.task]);
+      drawCurves(iterations);
+      drawFeatures(policies, experiment.task);
+      drawQueries(queries, names);
+      drawPolicies(policies, names);
+      seen = key;
+    } catch (err) {
+      showError(err);
+    }
+  }
+
+  for (const b of document.querySelectorAll("[data-action]")) {
+    b.addEventListener("click", async () => {
+      const r = await dapper.researcher("POST", `${api}/${b.dataset.action}`);
+      if (r.status !== 200) showError(dapper.detail(r));
+      refresh();
+    });
+  }
+  $("export").addEventListener("click", () =>
+    dapper.download(`${api}/export`, `experiment_${EID}.jsonl`).catch(showError),
+  );
+
+  refresh();
+  setInterval(refresh, 2000);
+})();
