@@ -91,8 +91,9 @@ def up(args: argparse.Namespace, settings: Settings) -> None:
     base = f"http://{settings.host}:{settings.port}"
     print(f"dapper is up: {base}  (API docs {base}/docs)", flush=True)
     state = "created" if created else "resumed"
-    print(f"  experiment {experiment_id} {state}: {base}/api/v1/experiments/{experiment_id}")
-    print(f"  annotators: {base}/api/v1/experiments/{experiment_id}/queries/next?annotator=NAME")
+    print(f"  experiment {experiment_id} {state}")
+    print(f"  annotators label at: {base}/label/{experiment_id}")
+    print(f"  dashboard:           {base}/experiments/{experiment_id}#token={token}")
     kept = f" (generated, kept in {settings.data_dir / 'api_token'})" if generated else ""
     print(f"  researcher token{kept}: {token}", flush=True)
     try:

@@ -10,7 +10,6 @@ from fastapi.responses import JSONResponse
 from fastapi.staticfiles import StaticFiles
 
 from labeling_ui import STATIC
-
 from server.auth import ensure_token
 from server.routers import annotate, experiments, media, pages
 from trainer.store.db import Database

@@ -78,7 +78,7 @@ def test_experiment_lifecycle(client):
 
 
 def test_labeling_flow(client):
-    e = create(client)
+    e = create(client, queries_per_iteration=2)
     add_queries(client, e["id"], 2)
     url = f"/api/v1/experiments/{e['id']}/queries/next"
     r = client.get(url, params={"annotator": "ann"})
@@ -174,3 +174,39 @@ def test_progress_stream(client):
         assert r.headers["content-type"].startswith("text/event-stream")
         first = next(r.iter_lines())
     assert first.startswith("data: ") and '"status": "created"' in first
+
+
+def test_annotation_state_for_the_label_page(client):
+    e = create(client, queries_per_iteration=4, access_code="c")
+    add_queries(client, e["id"], 1)
+    url = f"/api/v1/experiments/{e['id']}/annotation"
+    assert client.get(url).status_code == 403
+    state = client.get(url, params={"code": "c"}).json()
+    assert state["status"] == "created" and "not started" in state["status_text"]
+    assert (state["available"], state["answered_total"], state["max_queries"], state["human"]) == (1, 0, 20, True)
+    client.post(f"/api/v1/experiments/{e['id']}/start", headers=AUTH)
+    q = client.get(f"/api/v1/experiments/{e['id']}/queries/next", params={"annotator": "a", "code": "c"}).json()
+    assert q["batch_total"] == 4, "the batch counts as planned while its queries are still being inserted"
+    state = client.get(url, params={"code": "c"}).json()
+    assert state["available"] == 0 and state["status_text"] is None
+    with client.stream("GET", f"{url}/events", params={"code": "c"}) as r:
+        first = next(r.iter_lines())
+    assert first.startswith("data: ") and '"available": 0' in first
+
+    scripted = create(client, annotator="simulated")
+    client.post(f"/api/v1/experiments/{scripted['id']}/start", headers=AUTH)
+    r = client.get(f"/api/v1/experiments/{scripted['id']}/queries/next", params={"annotator": "a"})
+    assert r.status_code == 409 and "scripted 'simulated' annotator" in r.json()["detail"]
+    assert client.get(f"/api/v1/experiments/{scripted['id']}/annotation").json()["human"] is False
+    assert client.get("/api/v1/experiments/999/annotation").status_code == 404
+
+
+def test_pages_are_served(client):
+    assert client.get("/", follow_redirects=False).headers["location"] == "/experiments"
+    for path in ("/experiments", "/experiments/new", "/experiments/1"):
+        r = client.get(path)
+        assert r.status_code == 200 and "text/html" in r.headers["content-type"]
+    assert client.get("/label/1").status_code == 404
+    create(client)
+    assert "label.js" in client.get("/label/1").text
+    assert client.get("/static/label.js").status_code == 200

@@ -34,7 +34,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
-def platform(tmp_path_factory, tiny_cfg):
+def viewer_data(tmp_path_factory, tiny_cfg):
     """Data folder with experiment 1 as the worker leaves it: a seed policy with its bank (2 episodes of a real
     rollout) in the run's archive, and a reference policy that, like the worker's, has a checkpoint and no bank."""
     data = tmp_path_factory.mktemp("data")
@@ -102,8 +102,8 @@ def _first_line(proc: subprocess.Popen, timeout: float) -> str:
         return ""
 
 
-def test_replay_comes_from_the_bank_cut_at_the_episode_end(platform):
-    settings, ids, rollout = platform
+def test_replay_comes_from_the_bank_cut_at_the_episode_end(viewer_data):
+    settings, ids, rollout = viewer_data
     replay = load_replay(settings, ids["experiment"], ids["seed"], episode=1)
     length = int(rollout.length[1])
     assert replay.qpos.shape == (length, 19) and replay.qpos.dtype == np.float64
@@ -112,15 +112,15 @@ def test_replay_comes_from_the_bank_cut_at_the_episode_end(platform):
     assert "**seed-00**" in replay.describe() and "body_height 0.48" in replay.describe()
 
 
-def test_a_policy_without_a_bank_is_rolled_out_from_its_checkpoint(platform):
-    settings, ids, _ = platform
+def test_a_policy_without_a_bank_is_rolled_out_from_its_checkpoint(viewer_data):
+    settings, ids, _ = viewer_data
     replay = load_replay(settings, ids["experiment"], ids["reference"])
     assert replay.qpos.ndim == 2 and replay.qpos.shape[1] == 19 and 1 <= len(replay.qpos) <= 64
     assert "re-simulated" in replay.source and replay.qpos[0, 2] > 0.3  # a trunk above the ground
 
 
-def test_bad_ids_are_value_errors_naming_what_exists(platform):
-    settings, ids, _ = platform
+def test_bad_ids_are_value_errors_naming_what_exists(viewer_data):
+    settings, ids, _ = viewer_data
     with pytest.raises(ValueError, match="no experiment 99"):
         load_replay(settings, 99, ids["seed"])
     with pytest.raises(ValueError, match=rf"no policy 999; its policies: {ids['seed']} \(seed-00\)"):
@@ -161,8 +161,8 @@ def test_replay_runs_at_the_policy_rate():
     assert pytest.approx(model.opt.timestep * decimation) == STEP_DT
 
 
-def test_view_serves_the_viewer_until_ctrl_c(platform):
-    settings, ids, rollout = platform
+def test_view_serves_the_viewer_until_ctrl_c(viewer_data):
+    settings, ids, rollout = viewer_data
     proc = _view(settings, "--experiment", str(ids["experiment"]), "--policy", str(ids["seed"]), "--port", "0")
     try:
         line = _first_line(proc, timeout=60)
@@ -181,8 +181,8 @@ def test_view_serves_the_viewer_until_ctrl_c(platform):
             proc.wait()
 
 
-def test_view_of_an_unknown_policy_is_a_one_line_error(platform):
-    settings, ids, _ = platform
+def test_view_of_an_unknown_policy_is_a_one_line_error(viewer_data):
+    settings, ids, _ = viewer_data
     proc = _view(settings, "--experiment", str(ids["experiment"]), "--policy", "999", "--port", "0")
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 2 and out == ""

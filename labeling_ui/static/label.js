@@ -139,7 +139,7 @@
         $("undo").hidden = false;
         toast(`Saved: ${CHOICE_TEXT[choice]}`);
       } else {
-        toast(dapper.detail(r));
+        toast(`Not saved: ${dapper.detail(r)}`);
       }
     } catch {
       toast("Connection lost: the answer was not saved, please answer again.");
@@ -201,6 +201,10 @@
   }
 
   function onState(state) {
+    if (!state.human) {
+      const text = state.scripted_text;
+      return fatal("Nothing to label here", `${text[0].toUpperCase()}${text.slice(1)}.`);
+    }
     renderState(state);
     if (!WAITABLE.has(state.status)) stopListening();
     else if (state.status === "running" && state.available > 0 && !current) next();

@@ -3,8 +3,8 @@
 window.plots = (() => {
   const NS = "http://www.w3.org/2000/svg";
   const W = 440;
-  const H = 270;
-  const M = { left: 52, right: 14, top: 14, bottom: 40 };
+  const H = 290;
+  const M = { left: 52, right: 14, top: 14, bottom: 58 };
 
   function node(tag, attrs, parent) {
     const n = document.createElementNS(NS, tag);
@@ -65,7 +65,8 @@ window.plots = (() => {
     }
     node("line", { x1: M.left, x2: W - M.right, y1: H - M.bottom, y2: H - M.bottom, class: "axis" }, svg);
     node("line", { x1: M.left, x2: M.left, y1: M.top, y2: H - M.bottom, class: "axis" }, svg);
-    node("text", { x: (M.left + W - M.right) / 2, y: H - 6, "text-anchor": "middle" }, svg).textContent = spec.x.label;
+    node("text", { x: (M.left + W - M.right) / 2, y: H - M.bottom + 32, "text-anchor": "middle" }, svg).textContent =
+      spec.x.label;
     const ylabel = node("text", { x: 12, y: (M.top + H - M.bottom) / 2, "text-anchor": "middle" }, svg);
     ylabel.setAttribute("transform", `rotate(-90 12 ${(M.top + H - M.bottom) / 2})`);
     ylabel.textContent = spec.y.label;
@@ -101,12 +102,12 @@ window.plots = (() => {
       }
     }
 
-    let ly = M.top + 4;
+    // The legend runs under the axis, where it never hides a point.
+    let lx = M.left;
     for (const s of spec.series.filter((x) => x.name)) {
-      const lx = W - M.right - 150;
-      node("rect", { x: lx, y: ly, width: 12, height: 4, fill: s.color }, svg);
-      node("text", { x: lx + 18, y: ly + 6 }, svg).textContent = s.name;
-      ly += 15;
+      node("rect", { x: lx, y: H - 12, width: 12, height: 4, fill: s.color }, svg);
+      node("text", { x: lx + 16, y: H - 7 }, svg).textContent = s.name;
+      lx += 28 + 6.5 * s.name.length;
     }
     container.replaceChildren(svg);
   }

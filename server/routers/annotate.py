@@ -26,6 +26,10 @@ UNAVAILABLE = {
 }
 
 
+def scripted_text(experiment: Experiment) -> str:
+    return f"this experiment is answered by the scripted {experiment.annotator!r} annotator, not by people"
+
+
 def visible_experiment(session, experiment_id: int, code: str | None) -> Experiment:
     """The experiment, if this annotator may see it: its access code, when it has one, must match."""
     experiment = get_experiment(session, experiment_id)
@@ -36,6 +40,8 @@ def visible_experiment(session, experiment_id: int, code: str | None) -> Experim
 
 def open_experiment(session, experiment_id: int, code: str | None) -> Experiment:
     experiment = visible_experiment(session, experiment_id, code)
+    if experiment.annotator != "human":
+        raise HTTPException(409, scripted_text(experiment))
     if experiment.status != "running":
         raise HTTPException(409, UNAVAILABLE[experiment.status])
     return experiment
@@ -70,9 +76,11 @@ def next_query(
         raise HTTPException(err.status, err.message) from None
     if query is None:
         return Response(status_code=204)
-    in_batch = select(func.count(QueryRecord.id)).where(
-        QueryRecord.experiment_id == experiment_id, QueryRecord.iteration == query.iteration
-    )
+    queries = select(func.count(QueryRecord.id)).where(QueryRecord.experiment_id == experiment_id)
+    in_batch = session.scalar(queries.where(QueryRecord.iteration == query.iteration))
+    # The worker inserts a batch's queries as their clips are rendered: count the batch as planned.
+    earlier = session.scalar(queries.where(QueryRecord.iteration < query.iteration))
+    planned = min(experiment.config.get("queries_per_iteration", in_batch), experiment.max_queries - earlier)
     x_url, i_url = _clip_url(session, query.clip_x_id), _clip_url(session, query.clip_i_id)
     answered = select(func.count(Label.id)).join(QueryRecord, QueryRecord.id == Label.query_id)
     return NextQuery(
@@ -84,7 +92,7 @@ def next_query(
         batch_answered=session.scalar(
             answered.where(QueryRecord.experiment_id == experiment_id, QueryRecord.iteration == query.iteration)
         ),
-        batch_total=session.scalar(in_batch),
+        batch_total=max(in_batch, planned),
         answered_total=session.scalar(answered.where(QueryRecord.experiment_id == experiment_id)),
         max_queries=experiment.max_queries,
         lease_expires_at=query.lease_expires_at,
@@ -156,6 +164,8 @@ def annotation_state(session, experiment: Experiment, now: datetime | None = Non
         "name": experiment.name,
         "task": experiment.task,
         "status_text": UNAVAILABLE.get(experiment.status),
+        "human": experiment.annotator == "human",
+        "scripted_text": None if experiment.annotator == "human" else scripted_text(experiment),
         "available": session.scalar(free),
         "answered_total": session.scalar(answered),
         "max_queries": experiment.max_queries,

@@ -55,7 +55,7 @@ class DatabaseAnnotator:
                 key=key,
                 kind=kind,
                 iteration=iteration,
-                checkpoint=f"experiments/{self.experiment_id}/policies/{key}.pt",
+                checkpoint=f"{self.checkpoint_dir}/{key}.pt" if self.checkpoint_dir else "",
                 features={},
             )
             session.add(row)

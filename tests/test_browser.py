@@ -1,0 +1,262 @@
+"""The pages in a real headless Chromium (Debian's package, driven by Playwright) against a live server and worker.
+
+Screenshots land in ``tests/screenshots/`` (git-ignored) so that a person can look at what the browser saw."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from live_platform import AUTH, TOKEN
+
+playwright_api = pytest.importorskip("playwright.sync_api")
+
+SHOTS = Path(__file__).parent / "screenshots"
+CHROMIUM_ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+
+
+def chromium_path() -> str | None:
+    return os.environ.get("DAPPER_CHROMIUM") or shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator:
+    executable = chromium_path()
+    if executable is None:
+        if os.environ.get("CI"):
+            pytest.fail("CI needs Debian's chromium for the browser tests (.ci/run installs it)")
+        pytest.skip("no chromium on this machine: apt-get install chromium")
+    SHOTS.mkdir(exist_ok=True)
+    with playwright_api.sync_playwright() as p:
+        b = p.chromium.launch(executable_path=executable, headless=True, args=CHROMIUM_ARGS)
+        yield b
+        b.close()
+
+
+@pytest.fixture
+def page(browser):
+    context = browser.new_context(viewport={"width": 1200, "height": 900})
+    pg = context.new_page()
+    errors: list[str] = []
+    pg.on("pageerror", lambda e: errors.append(str(e)))
+    yield pg
+    context.close()
+    assert not errors, f"JavaScript errors on the page: {errors}"
+
+
+def on_screen(platform, eid: int) -> dict:
+    """The query the page shows: one annotator, so the oldest leased one (after an undo, two are leased)."""
+    leased = platform.http.get(f"/api/v1/experiments/{eid}/queries", params={"status": "leased"}, headers=AUTH)
+    assert leased.json(), f"nothing is leased in experiment {eid}"
+    return min(leased.json(), key=lambda q: q["id"])
+
+
+def query(platform, eid: int, qid: int) -> dict:
+    rows = platform.http.get(f"/api/v1/experiments/{eid}/queries", headers=AUTH).json()
+    return next(q for q in rows if q["id"] == qid)
+
+
+def wait_until(check, timeout: float = 20.0, what: str = "condition"):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = check()
+        if value:
+            return value
+        time.sleep(0.2)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def clips_play(pg) -> None:
+    """All three clips have data and their clocks advance."""
+    pg.wait_for_function(
+        "[...document.querySelectorAll('#query-screen video')].every(v => v.readyState >= 2 && !v.paused)",
+        timeout=20_000,
+    )
+    before = pg.evaluate("[...document.querySelectorAll('#query-screen video')].map(v => v.currentTime)")
+    pg.wait_for_timeout(700)
+    after = pg.evaluate("[...document.querySelectorAll('#query-screen video')].map(v => v.currentTime)")
+    assert len(after) == 3
+    assert all(a != b for a, b in zip(after, before, strict=True)), (before, after)
+
+
+def test_label_page_with_a_live_trainer(platform, page, browser):
+    platform.start_worker()
+    eid = platform.experiment(annotator="human")  # tiny, 10 queries in batches of 5
+    page.goto(f"{platform.http.base_url}/label/{eid}")
+
+    page.fill("#name-input", "alice")
+    page.click("#name-form button[type=submit]")
+    page.wait_for_selector("#query-screen", state="visible", timeout=240_000)
+    clips_play(page)
+    page.screenshot(path=SHOTS / "label_query.png", full_page=True)
+    assert page.inner_text("#batch-progress") == "This batch: 0 of 5 answered"
+
+    # An answer by key: the stored y follows the side the server put pi_x on.
+    q1 = on_screen(platform, eid)
+    page.keyboard.press("ArrowLeft")
+    q1 = wait_until(lambda: (r := query(platform, eid, q1["id"]))["status"] == "labelled" and r, what="key answer")
+    assert q1["choice"] == "left" and q1["annotator"] == "alice"
+    assert q1["y"] == (1.0 if q1["left_is_x"] else 0.0)
+    page.wait_for_function("document.querySelector('#batch-progress').textContent.includes('1 of 5')")
+
+    # An answer by mouse.
+    q2 = on_screen(platform, eid)
+    assert q2["id"] != q1["id"]
+    page.click("#answer-right")
+    q2 = wait_until(lambda: (r := query(platform, eid, q2["id"]))["status"] == "labelled" and r, what="click")
+    assert q2["choice"] == "right" and q2["y"] == (0.0 if q2["left_is_x"] else 1.0)
+    page.wait_for_function("document.querySelector('#batch-progress').textContent.includes('2 of 5')")
+
+    # Undo: the answer is gone, the same query is on screen again, and a new answer replaces it.
+    page.click("#undo")
+    wait_until(lambda: query(platform, eid, q2["id"])["status"] == "leased", what="undo")
+    assert query(platform, eid, q2["id"])["y"] is None
+    left_url = q2["clip_x_url"] if q2["left_is_x"] else q2["clip_i_url"]
+    page.wait_for_function(f"document.querySelector('#video-left').getAttribute('src') === {left_url!r}")
+    assert page.is_hidden("#undo")
+
+    # With single-key shortcuts off, arrows do nothing; back on, they answer.
+    page.uncheck("#shortcuts")
+    page.keyboard.press("ArrowDown")
+    page.wait_for_timeout(600)
+    assert query(platform, eid, q2["id"])["status"] == "leased"
+    assert page.is_hidden("#answer-cant kbd")
+    page.check("#shortcuts")
+    page.keyboard.press("ArrowDown")
+    wait_until(lambda: query(platform, eid, q2["id"])["y"] == 0.5, what="can't decide")
+
+    # The rest of the batch by mouse, then the waiting screen with the trainer's live progress.
+    for _ in range(3):
+        page.wait_for_selector("#answer-left:enabled", timeout=20_000)
+        page.click("#answer-left")
+        page.wait_for_timeout(300)
+    page.wait_for_selector("#status-screen", state="visible", timeout=30_000)
+    page.wait_for_selector("#waiting", state="visible", timeout=30_000)
+    assert page.inner_text("#status-title") == "Training the next policy"
+    seen = set()
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and len(seen) < 2 and page.is_visible("#waiting"):
+        seen.add((page.inner_text("#phase"), page.inner_text("#wait-percent")))
+        page.wait_for_timeout(250)
+    assert len(seen) >= 2, f"the waiting screen never changed: {seen}"
+    page.screenshot(path=SHOTS / "label_waiting.png", full_page=True)
+
+    # Meanwhile, the researcher's dashboard draws the first iteration.
+    dashboard(platform, browser, eid)
+
+    # The next batch arrives by itself, without a reload.
+    page.wait_for_selector("#query-screen", state="visible", timeout=240_000)
+    clips_play(page)
+    assert page.inner_text("#batch-progress") == "This batch: 0 of 5 answered"
+    assert page.inner_text("#total-progress") == "All answers: 5 of 10"
+
+    # Paused: a clear message, and the page goes on by itself when resumed.
+    assert platform.http.post(f"/api/v1/experiments/{eid}/pause", headers=AUTH).status_code == 200
+    page.click("#answer-left")
+    page.wait_for_function("document.querySelector('#status-title').textContent === 'Paused'", timeout=20_000)
+    page.screenshot(path=SHOTS / "label_paused.png")
+    assert platform.http.post(f"/api/v1/experiments/{eid}/resume", headers=AUTH).status_code == 200
+    page.wait_for_selector("#query-screen", state="visible", timeout=60_000)
+    assert platform.get(eid)["metrics"]["labels"] == 5, "an answer while paused was stored"
+    for _ in range(5):
+        page.wait_for_selector("#answer-right:enabled", timeout=60_000)
+        page.click("#answer-right")
+        page.wait_for_timeout(300)
+    page.wait_for_function(
+        "document.querySelector('#status-title').textContent === 'Finished: thank you!'", timeout=240_000
+    )
+    labels = platform.http.get(f"/api/v1/experiments/{eid}/queries", headers=AUTH).json()
+    assert [q["annotator"] for q in labels] == ["alice"] * 10
+
+
+def dashboard(platform, browser, eid: int) -> None:
+    platform.wait(eid, lambda e: e["metrics"]["iterations"] >= 1, timeout=60)
+    context = browser.new_context(viewport={"width": 1280, "height": 1000})
+    pg = context.new_page()
+    pg.goto(f"{platform.http.base_url}/experiments/{eid}#token={TOKEN}")
+    pg.wait_for_function("document.querySelectorAll('#plot-dpref circle').length >= 1", timeout=20_000)
+    assert pg.inner_text("#exp-status") == "running"
+    assert pg.locator("#plot-features circle").count() >= 1, "no learned policy in the feature plane"
+    assert pg.locator("#plot-features path").count() >= 10, "the seed policies are missing"
+    assert pg.locator("#policies tbody tr").count() >= 11
+    assert "alice" in pg.inner_text("#queries")
+    pg.wait_for_function("[...document.querySelectorAll('#latest video')].every(v => v.readyState >= 2)")
+    pg.screenshot(path=SHOTS / "dashboard.png", full_page=True)
+    context.close()
+
+
+def test_pages_without_a_trainer(platform, page):
+    base = platform.http.base_url
+    created = platform.http.post(
+        "/api/v1/experiments", json={"preset": "tiny", "annotator": "human", "access_code": "s3cret"}, headers=AUTH
+    ).json()
+
+    page.goto(f"{base}/label/999")
+    assert page.inner_text("h1") == "Unknown experiment"
+
+    # An experiment with an access code that has not started: the code is asked for, then a clear message.
+    page.goto(f"{base}/label/{created['id']}")
+    page.fill("#name-input", "bob")
+    page.click("#name-form button[type=submit]")
+    page.wait_for_selector("#code-row", state="visible")
+    assert "access code" in page.inner_text("#name-error")
+    page.fill("#code-input", "s3cret")
+    page.click("#name-form button[type=submit]")
+    page.wait_for_function("document.querySelector('#status-title').textContent === 'Not started yet'")
+    # A reload remembers the name and the code.
+    page.reload()
+    page.wait_for_function("document.querySelector('#status-title').textContent === 'Not started yet'")
+    assert page.inner_text("#who") == "Answering as bob"
+
+    # Phone width: nothing wider than the screen.
+    page.set_viewport_size({"width": 390, "height": 844})
+    assert page.evaluate("document.documentElement.scrollWidth") <= 390
+    page.screenshot(path=SHOTS / "label_phone_waiting.png")
+
+    # The researcher creates an experiment with the form; the dashboard opens on it.
+    page.set_viewport_size({"width": 1200, "height": 900})
+    page.goto(f"{base}/experiments/new#token={TOKEN}")
+    page.fill("#f-name", "from the form")
+    page.select_option("#f-preset", "tiny")
+    page.select_option("#f-annotator", "simulated")
+    page.fill("#f-threshold", "0.25")
+    page.uncheck("#f-start")
+    page.click("#new-experiment button[type=submit]")
+    page.wait_for_url(f"{base}/experiments/*")
+    page.wait_for_function("document.querySelector('#exp-status').textContent === 'created'")
+    made = platform.http.get("/api/v1/experiments", headers=AUTH).json()[-1]
+    assert (made["name"], made["threshold"], made["preset"]) == ("from the form", 0.25, "tiny")
+    assert made["status"] == "created"
+    page.click("button[data-action=start]")
+    page.wait_for_function("document.querySelector('#exp-status').textContent === 'running'")
+    assert platform.get(made["id"])["status"] == "running"
+
+    # A bad value in the form: the API's message, no navigation.
+    page.goto(f"{base}/experiments/new")
+    page.fill("#f-threshold", "huge")
+    page.click("#new-experiment button[type=submit]")
+    page.wait_for_function("document.querySelector('#form-error').textContent.length > 0")
+    assert "threshold" in page.inner_text("#form-error")
+
+    # The list shows both, with links to their pages.
+    page.goto(f"{base}/experiments")
+    page.wait_for_function("document.querySelectorAll('#experiments tbody tr').length === 2")
+    page.click(f"a[href='/label/{made['id']}']")
+    page.wait_for_url(f"{base}/label/{made['id']}")
+    page.wait_for_function("document.querySelector('#status-title').textContent === 'Nothing to label here'")
+    assert "scripted 'simulated' annotator" in page.inner_text("#status-text")
+    page.goto(f"{base}/experiments")
+    page.wait_for_function("document.querySelectorAll('#experiments tbody tr').length === 2")
+    page.screenshot(path=SHOTS / "experiments.png")
