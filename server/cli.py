@@ -79,7 +79,14 @@ def serve(settings: Settings, announce: bool = True) -> None:
         print(f"dapper serve: http://{settings.host}:{settings.port} (API docs at /docs)", flush=True)
         if generated:
             print(f"  researcher token (generated, kept in {settings.data_dir / 'api_token'}): {token}", flush=True)
-    uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level="warning")
+    # Open event streams (waiting label pages) would hold a shutdown forever: give them a few seconds.
+    uvicorn.run(
+        create_app(settings),
+        host=settings.host,
+        port=settings.port,
+        log_level="warning",
+        timeout_graceful_shutdown=3,
+    )
 
 
 def up(args: argparse.Namespace, settings: Settings) -> None:

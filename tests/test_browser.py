@@ -161,6 +161,11 @@ def test_label_page_with_a_live_trainer(platform, page, browser):
     clips_play(page)
     assert page.inner_text("#batch-progress") == "This batch: 0 of 5 answered"
     assert page.inner_text("#total-progress") == "All answers: 5 of 10"
+    page.set_viewport_size({"width": 390, "height": 844})
+    assert page.evaluate("document.documentElement.scrollWidth") <= 390, "wider than a phone"
+    assert page.is_visible("#answer-left") and page.is_visible("#answer-right")
+    page.screenshot(path=SHOTS / "label_phone_query.png", full_page=True)
+    page.set_viewport_size({"width": 1200, "height": 900})
 
     # Paused: a clear message, and the page goes on by itself when resumed.
     assert platform.http.post(f"/api/v1/experiments/{eid}/pause", headers=AUTH).status_code == 200
@@ -193,6 +198,13 @@ def dashboard(platform, browser, eid: int) -> None:
     assert pg.locator("#policies tbody tr").count() >= 11
     assert "alice" in pg.inner_text("#queries")
     pg.wait_for_function("[...document.querySelectorAll('#latest video')].every(v => v.readyState >= 2)")
+    with pg.expect_download() as download:
+        pg.click("#export")
+    lines = Path(download.value.path()).read_text().splitlines()
+    assert len(lines) >= 6 and '"annotator":"alice"' in lines[1]
+    with pg.expect_download() as download:
+        pg.click("#policies tbody tr:last-child button:text('checkpoint')")
+    assert Path(download.value.path()).stat().st_size > 1000
     pg.screenshot(path=SHOTS / "dashboard.png", full_page=True)
     context.close()
 

@@ -87,10 +87,12 @@ def test_dapper_up_runs_a_headless_experiment_and_stops_cleanly(tmp_path):
         text=True,
     )
     try:
-        lines = [proc.stdout.readline() for _ in range(4)]
+        lines = [proc.stdout.readline() for _ in range(5)]
         assert lines[0].startswith(f"dapper is up: http://127.0.0.1:{port}")
-        token = lines[3].rsplit(": ", 1)[1].strip()
+        assert lines[2].split()[-1] == f"http://127.0.0.1:{port}/label/1"
+        token = lines[4].rsplit(": ", 1)[1].strip()
         assert token == (tmp_path / "api_token").read_text().strip()
+        assert lines[3].split()[-1] == f"http://127.0.0.1:{port}/experiments/1#token={token}"
         http = httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=30)
         deadline = time.monotonic() + 300
         while time.monotonic() < deadline:

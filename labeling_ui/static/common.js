@@ -29,6 +29,7 @@ window.dapper = (() => {
   }
 
   function detail(result) {
+    if (result.status === 0) return "the server does not answer";
     return (result.data && result.data.detail) || `the server answered ${result.status}`;
   }
 

@@ -172,6 +172,7 @@
         view.addEventListener("click", () => {
           $("view-command").textContent = `dapper view --experiment ${EID} --policy ${p.id}`;
           $("view-command").scrollIntoView({ block: "center" });
+          $("view-link").hidden = false;
         });
         actions.append(get, " · ", view);
         return row;
@@ -214,8 +215,8 @@
 
   for (const b of document.querySelectorAll("[data-action]")) {
     b.addEventListener("click", async () => {
-      const r = await dapper.researcher("POST", `${api}/${b.dataset.action}`);
-      if (r.status !== 200) showError(dapper.detail(r));
+      const r = await dapper.researcher("POST", `${api}/${b.dataset.action}`).catch((err) => ({ status: 0, err }));
+      if (r.status !== 200) showError(r.err || dapper.detail(r));
       refresh();
     });
   }
@@ -223,6 +224,7 @@
     dapper.download(`${api}/export`, `experiment_${EID}.jsonl`).catch(showError),
   );
 
+  $("view-url").href = `${location.protocol}//${location.hostname}:8080/`;
   refresh();
   setInterval(refresh, 2000);
 })();

@@ -4,7 +4,13 @@
   const $ = (id) => document.getElementById(id);
 
   async function list() {
-    const r = await dapper.researcher("GET", "/api/v1/experiments");
+    let r;
+    try {
+      r = await dapper.researcher("GET", "/api/v1/experiments");
+    } catch {
+      $("list-error").textContent = "The server does not answer; retrying.";
+      return;
+    }
     if (r.status !== 200) {
       $("list-error").textContent = dapper.detail(r);
       return;
@@ -35,7 +41,7 @@
       threshold: isNaN(Number(data.threshold)) || data.threshold === "" ? data.threshold : Number(data.threshold),
       access_code: data.access_code || null,
     };
-    const r = await dapper.researcher("POST", "/api/v1/experiments", body);
+    const r = await dapper.researcher("POST", "/api/v1/experiments", body).catch(() => ({ status: 0, data: null }));
     if (r.status !== 201) {
       $("form-error").textContent = dapper.detail(r);
       return;

@@ -154,7 +154,9 @@
 
   async function undo() {
     if (!lastAnswered || busy) return;
-    const r = await dapper.request("DELETE", `/api/v1/queries/${lastAnswered}/label?${query()}`);
+    const r = await dapper
+      .request("DELETE", `/api/v1/queries/${lastAnswered}/label?${query()}`)
+      .catch(() => ({ status: 0, data: { detail: "connection lost: nothing was undone" } }));
     lastAnswered = null;
     $("undo").hidden = true;
     if (r.status === 200) {
