@@ -6,8 +6,9 @@
 `latency` starts `dapper serve` on a fresh SQLite file, stores annotators x labels queries, and lets that many
 annotator threads lease (GET .../queries/next) and answer (POST /queries/{id}/label) over loopback HTTP until
 none is left, each pausing ``--think`` seconds on average between answers (0 floods the server; people take
-about 7 s per query in the paper's study); it prints p50/p95/max of both calls and checks that no query was
-served twice.
+about 7 s per query in the paper's study), all starting at once or, with ``--stagger``, spread over one think
+time; it prints p50/p95/max of both calls as the client saw them and of the POST inside the server (its
+``Server-Timing`` header), and checks that no query was served twice.
 `wait` starts server and worker on a human experiment, answers the first batch as soon as it appears, and
 measures the seconds from the batch's last answer to the first query of the next batch. Each prints one JSON
 object. Goals (issue 4): label POST p95 < 50 ms; wait <= 90 s on `fast`.
@@ -69,7 +70,7 @@ def _percentiles(ms: list[float]) -> dict[str, float]:
     }
 
 
-def latency(annotators: int, labels: int, think: float) -> dict:
+def latency(annotators: int, labels: int, think: float, stagger: bool) -> dict:
     from trainer.annotators.base import Query
     from trainer.store.annotator import DatabaseAnnotator
     from trainer.store.db import Database
@@ -88,6 +89,7 @@ def latency(annotators: int, labels: int, think: float) -> dict:
             db.dispose()
             get_ms: list[float] = []
             post_ms: list[float] = []
+            post_server_ms: list[float] = []
             served: list[int] = []
             failures: list[str] = []
             start = threading.Barrier(annotators)
@@ -96,6 +98,8 @@ def latency(annotators: int, labels: int, think: float) -> dict:
                 rng = np.random.default_rng(int(name[1:]))
                 with httpx.Client(base_url=http.base_url, timeout=60) as c:
                     start.wait()
+                    if stagger and think:
+                        time.sleep(rng.uniform(0, think))  # people do not all open the page in the same ms
                     while True:
                         t0 = time.perf_counter()
                         r = c.get(f"/api/v1/experiments/{eid}/queries/next", params={"annotator": name})
@@ -107,6 +111,7 @@ def latency(annotators: int, labels: int, think: float) -> dict:
                         t0 = time.perf_counter()
                         r = c.post(f"/api/v1/queries/{qid}/label", json={"choice": "left", "annotator": name})
                         post_ms.append(1000 * (time.perf_counter() - t0))
+                        post_server_ms.append(float(r.headers["server-timing"].split("dur=")[1]))
                         if r.status_code != 201:
                             failures.append(r.text)
                         if think:
@@ -124,12 +129,15 @@ def latency(annotators: int, labels: int, think: float) -> dict:
             _stop(procs)
     return {
         "annotators": annotators,
+        "think_s": think,
+        "staggered_start": stagger,
         "queries": annotators * labels,
         "labels_stored": labelled,
         "served_twice": len(served) - len(set(served)),
         "failed_posts": len(failures),
         "labels_per_s": round(len(post_ms) / wall, 1),
         "post_label": _percentiles(post_ms),
+        "post_label_in_server": _percentiles(post_server_ms),
         "get_next": _percentiles(get_ms),
     }
 
@@ -186,11 +194,16 @@ def main() -> None:
         default=0.0,
         help="mean seconds an annotator takes between answers (0: as fast as the server allows)",
     )
+    parser.add_argument(
+        "--stagger",
+        action="store_true",
+        help="annotators start at random moments within one think time instead of all at once",
+    )
     parser.add_argument("--preset", default="fast")
     parser.add_argument("--timeout", type=float, default=1200)
     args = parser.parse_args()
     if args.part == "latency":
-        print(json.dumps(latency(args.annotators, args.labels, args.think), indent=2))
+        print(json.dumps(latency(args.annotators, args.labels, args.think, args.stagger), indent=2))
     else:
         print(json.dumps(wait_between_batches(args.preset, args.timeout), indent=2))
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI, HTTPException, Request
@@ -53,6 +54,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @app.exception_handler(Exception)
     async def _unexpected(_request: Request, err: Exception) -> JSONResponse:
         return JSONResponse({"detail": f"internal error: {type(err).__name__}"}, status_code=500)
+
+    @app.middleware("http")
+    async def _server_timing(request: Request, call_next):
+        """Time spent in the app, for browsers' network panels and the latency benchmark (`Server-Timing`)."""
+        t0 = time.perf_counter()
+        response = await call_next(request)
+        response.headers["Server-Timing"] = f"app;dur={1000 * (time.perf_counter() - t0):.2f}"
+        return response
 
     @app.get("/api/v1/health", tags=["health"])
     def health() -> dict:

@@ -161,6 +161,7 @@ def test_label_page_with_a_live_trainer(platform, page, browser):
     clips_play(page)
     assert page.inner_text("#batch-progress") == "This batch: 0 of 5 answered"
     assert page.inner_text("#total-progress") == "All answers: 5 of 10"
+    assert page.is_hidden("#undo"), "undo offered for an answer of a closed batch"
     page.set_viewport_size({"width": 390, "height": 844})
     assert page.evaluate("document.documentElement.scrollWidth") <= 390, "wider than a phone"
     assert page.is_visible("#answer-left") and page.is_visible("#answer-right")

@@ -16,7 +16,7 @@
   let shortcuts = localStorage.getItem("dapper.shortcuts") !== "off";
 
   let current = null; // the query on screen (NextQuery of the API)
-  let lastAnswered = null; // query id whose answer can still be undone
+  let lastAnswered = null; // {id, iteration} of the answer that can still be undone
   let busy = false;
   let events = null;
   let fallback = null;
@@ -95,6 +95,10 @@
   function showQuery(q) {
     stopListening();
     current = q;
+    if (lastAnswered && lastAnswered.iteration !== q.iteration) {
+      lastAnswered = null; // a new batch: the last one is closed and its answers are final
+      $("undo").hidden = true;
+    }
     show("query-screen");
     $("batch-progress").textContent = `This batch: ${q.batch_answered} of ${q.batch_total} answered`;
     $("total-progress").textContent = `All answers: ${q.answered_total} of ${q.max_queries}`;
@@ -135,7 +139,7 @@
         code: code || null,
       });
       if (r.status === 200 || r.status === 201) {
-        lastAnswered = q.query_id;
+        lastAnswered = { id: q.query_id, iteration: q.iteration };
         $("undo").hidden = false;
         toast(`Saved: ${CHOICE_TEXT[choice]}`);
       } else {
@@ -155,7 +159,7 @@
   async function undo() {
     if (!lastAnswered || busy) return;
     const r = await dapper
-      .request("DELETE", `/api/v1/queries/${lastAnswered}/label?${query()}`)
+      .request("DELETE", `/api/v1/queries/${lastAnswered.id}/label?${query()}`)
       .catch(() => ({ status: 0, data: { detail: "connection lost: nothing was undone" } }));
     lastAnswered = null;
     $("undo").hidden = true;
