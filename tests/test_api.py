@@ -35,7 +35,8 @@ def add_queries(client, experiment_id: int, n: int) -> None:
 
 
 def test_health_and_openapi(client):
-    assert client.get("/api/v1/health").json() == {"status": "ok"}
+    r = client.get("/api/v1/health")
+    assert r.json() == {"status": "ok"} and r.headers["server-timing"].startswith("app;dur=")
     assert "/api/v1/experiments" in client.get("/openapi.json").json()["paths"]
 
 

@@ -13,7 +13,7 @@ import httpx
 from live_platform import AUTH, free_port
 
 
-def test_headless_experiment_through_the_database(platform):
+def test_headless_experiment_through_the_database(platform, tmp_path):
     platform.start_worker()
     eid = platform.experiment(annotator="simulated", threshold="small")
     e = platform.wait(eid, lambda e: e["status"] == "finished")
@@ -27,6 +27,8 @@ def test_headless_experiment_through_the_database(platform):
     assert ckpt.status_code == 200 and len(ckpt.content) > 1000
     queries = platform.http.get(f"/api/v1/experiments/{eid}/queries", headers=AUTH).json()
     assert len(queries) == 10 and all(q["annotator"] == "simulated-0.2" for q in queries)
+    reference = tmp_path / "media" / "experiments" / str(eid)
+    assert (reference / "reference.webm").is_file() and (reference / "reference.npz").is_file()
 
 
 def test_annotators_over_http_and_a_killed_worker(platform):

@@ -36,7 +36,7 @@ REPO = Path(__file__).resolve().parents[1]
 @pytest.fixture(scope="module")
 def viewer_data(tmp_path_factory, tiny_cfg):
     """Data folder with experiment 1 as the worker leaves it: a seed policy with its bank (2 episodes of a real
-    rollout) in the run's archive, and a reference policy that, like the worker's, has a checkpoint and no bank."""
+    rollout) in the run's archive, and a reference policy with a checkpoint but no bank (an older data folder)."""
     data = tmp_path_factory.mktemp("data")
     settings = Settings(data_dir=data)
     db = Database(settings.url)
@@ -112,11 +112,10 @@ def test_replay_comes_from_the_bank_cut_at_the_episode_end(viewer_data):
     assert "**seed-00**" in replay.describe() and "body_height 0.48" in replay.describe()
 
 
-def test_a_policy_without_a_bank_is_rolled_out_from_its_checkpoint(viewer_data):
+def test_a_policy_without_a_bank_is_a_clear_error(viewer_data):
     settings, ids, _ = viewer_data
-    replay = load_replay(settings, ids["experiment"], ids["reference"])
-    assert replay.qpos.ndim == 2 and replay.qpos.shape[1] == 19 and 1 <= len(replay.qpos) <= 64
-    assert "re-simulated" in replay.source and replay.qpos[0, 2] > 0.3  # a trunk above the ground
+    with pytest.raises(ValueError, match=r"policy reference has no stored trajectory \(.*ref\.npz is missing\)"):
+        load_replay(settings, ids["experiment"], ids["reference"])
 
 
 def test_bad_ids_are_value_errors_naming_what_exists(viewer_data):

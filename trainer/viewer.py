@@ -1,9 +1,9 @@
 """`dapper view`: an interactive 3D replay, in the browser (viser), of one episode of a policy of the database.
 
-It replays the generalised positions the archive stored for the policy (the same ones its labelled clips were
+It replays the generalised positions stored beside the policy's checkpoint (the same ones its clips were
 rendered from), so what one sees is exactly what an annotator compared, from any angle and at any speed. Poses
 come from ``mj_kinematics`` on the sim's own MJCF model, drawn with viser's primitives, so the viewer needs no
-meshes and no GPU. The reference policy keeps no trajectory bank; it is rolled out once, as the worker did.
+meshes and no GPU.
 """
 
 from __future__ import annotations
@@ -29,8 +29,6 @@ from trainer.store.settings import Settings
 STEP_DT = 0.02
 """Seconds between two stored positions: the 50 Hz policy rate (4 physics steps of 5 ms), as clips use it."""
 SPEEDS = {"0.25×": 0.25, "0.5×": 0.5, "1×": 1.0, "2×": 2.0}
-REFERENCE_SEED_OFFSET = 7919
-"""The worker rolls the reference policy out with seed ``cfg.seed + 7919``; the viewer repeats that rollout."""
 DEFAULT_RGBA = np.array([0.5, 0.5, 0.5, 1.0], dtype=np.float32)
 """MuJoCo's default geom rgba: a geom that kept it takes its material's colour."""
 
@@ -97,36 +95,18 @@ def load_replay(settings: Settings, experiment_id: int, policy_id: int, episode:
                 "features": dict(row.features or {}),
                 "d_pref": row.d_pref,
             }
-            checkpoint, config = settings.media / row.checkpoint, dict(exp.config or {})
+            bank = (settings.media / row.checkpoint).with_suffix(".npz")
     finally:
         db.dispose()
-    bank = checkpoint.with_suffix(".npz")
-    if bank.exists():
-        with np.load(bank) as data:
-            qpos_all, lengths = data["qpos"], data["length"]
-        source = f"stored trajectory bank {bank.name}"
-    elif checkpoint.is_file():
-        qpos_all, lengths = _simulate(checkpoint, config, episode + 1)
-        source = f"re-simulated from {checkpoint.name} (this policy keeps no trajectory bank)"
-    else:
-        raise ValueError(f"policy {info['key']} has neither {bank} nor {checkpoint}")
+    if not bank.is_file():
+        raise ValueError(f"policy {info['key']} has no stored trajectory ({bank} is missing)")
+    with np.load(bank) as data:
+        qpos_all, lengths = data["qpos"], data["length"]
+    source = f"stored trajectory bank {bank.name}"
     if not 0 <= episode < len(qpos_all):
         raise ValueError(f"--episode must be in 0..{len(qpos_all) - 1} for policy {info['key']}, got {episode}")
     qpos = qpos_all[episode, : max(1, int(lengths[episode]))].astype(np.float64)
     return Replay(qpos, experiment_id, episode=episode, episodes=len(qpos_all), source=source, **info)
-
-
-def _simulate(checkpoint: Path, config: dict, episodes: int) -> tuple[np.ndarray, np.ndarray]:
-    """Roll the checkpoint out with the experiment's preset and the worker's reference seed (torch loads lazily)."""
-    from trainer.loop.config import ExperimentConfig
-    from trainer.rl.config import get_preset
-    from trainer.rl.evaluate import generate_trajectories
-    from trainer.rl.policy import Policy
-
-    cfg = ExperimentConfig(**config)
-    ppo = get_preset(cfg.preset, nthread=cfg.nthread)
-    roll = generate_trajectories(Policy.load(checkpoint), ppo, episodes, seed=cfg.seed + REFERENCE_SEED_OFFSET)
-    return roll.qpos, roll.length
 
 
 def _colour(model: mujoco.MjModel, g: int) -> tuple[tuple[int, int, int], float | None]:

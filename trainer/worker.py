@@ -27,6 +27,7 @@ from trainer.features.extractor import policy_features
 from trainer.features.tasks import get_task, named
 from trainer.loop.config import ExperimentConfig
 from trainer.loop.experiment import Experiment as LoopExperiment
+from trainer.preference.archive import save_bank
 from trainer.render.video import render_clip
 from trainer.rl.config import get_preset
 from trainer.rl.evaluate import generate_trajectories
@@ -248,6 +249,7 @@ class Worker:
         rollout = generate_trajectories(result.policy, ppo, 1, seed=cfg.seed + 7919)
         folder = self.media / "experiments" / str(experiment_id)
         result.policy.save(folder / "reference.pt")
+        save_bank(folder / "reference.npz", rollout)
         render_clip(
             rollout.qpos[0, : int(rollout.length[0])],
             folder / "reference.webm",

@@ -53,6 +53,17 @@ def write_json_atomic(path: Path, payload: object) -> None:
     os.replace(tmp, path)
 
 
+def save_bank(path: Path, rollout: Rollout) -> None:
+    """A policy's evaluation rollouts beside its checkpoint: what its clips and the 3D viewer replay."""
+    np.savez_compressed(
+        path,
+        features=rollout.features.astype(np.float32),
+        qpos=rollout.qpos.astype(np.float32),
+        length=rollout.length,
+        fell=rollout.fell,
+    )
+
+
 class PolicyArchive:
     def __init__(self, root: Path | str) -> None:
         self.root = Path(root)
@@ -75,13 +86,7 @@ class PolicyArchive:
 
     def add(self, entry: ArchiveEntry, policy: Policy, rollout: Rollout) -> None:
         policy.save(self.root / f"{entry.policy_id}.pt")
-        np.savez_compressed(
-            self.root / f"{entry.policy_id}.npz",
-            features=rollout.features.astype(np.float32),
-            qpos=rollout.qpos.astype(np.float32),
-            length=rollout.length,
-            fell=rollout.fell,
-        )
+        save_bank(self.root / f"{entry.policy_id}.npz", rollout)
         self.entries[entry.policy_id] = entry
         write_json_atomic(self._index, [asdict(e) for e in self.entries.values()])
 
