@@ -99,6 +99,13 @@ class LabelIn(BaseModel):
     code: str | None = None
 
 
+class ReleaseIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    annotator: str = Field(min_length=1, max_length=100)
+    code: str | None = None
+
+
 class LabelOut(BaseModel):
     query_id: int
     choice: str

@@ -211,3 +211,19 @@ def test_pages_are_served(client):
     create(client)
     assert "label.js" in client.get("/label/1").text
     assert client.get("/static/label.js").status_code == 200
+
+
+def test_a_closed_tab_releases_its_lease(client):
+    e = create(client)
+    add_queries(client, e["id"], 1)
+    client.post(f"/api/v1/experiments/{e['id']}/start", headers=AUTH)
+    url = f"/api/v1/experiments/{e['id']}/queries/next"
+    q = client.get(url, params={"annotator": "ann"}).json()
+    assert client.get(url, params={"annotator": "bob"}).status_code == 204
+    release = f"/api/v1/queries/{q['query_id']}/release"
+    assert client.post(release, json={"annotator": "bob"}).json()["released"] is False  # not bob's to give
+    assert client.post(release, json={"annotator": "ann"}).json() == {"query_id": q["query_id"], "released": True}
+    assert client.post(release, json={"annotator": "ann"}).json()["released"] is False  # a repeat is harmless
+    assert client.get(url, params={"annotator": "bob"}).json()["query_id"] == q["query_id"]
+    assert client.post("/api/v1/queries/999/release", json={"annotator": "ann"}).status_code == 404
+    assert client.post(release, json={}).status_code == 422

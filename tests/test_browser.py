@@ -103,6 +103,14 @@ def test_label_page_with_a_live_trainer(platform, page, browser):
     page.screenshot(path=SHOTS / "label_query.png", full_page=True)
     assert page.inner_text("#batch-progress") == "This batch: 0 of 5 answered"
 
+    # Leaving the page hands the query back at once; coming back leases it again.
+    shown = on_screen(platform, eid)
+    page.goto("about:blank")
+    wait_until(lambda: query(platform, eid, shown["id"])["status"] == "pending", what="released lease")
+    page.goto(f"{platform.http.base_url}/label/{eid}")
+    page.wait_for_selector("#query-screen", state="visible", timeout=20_000)
+    assert on_screen(platform, eid)["id"] == shown["id"]
+
     # An answer by key: the stored y follows the side the server put pi_x on.
     q1 = on_screen(platform, eid)
     page.keyboard.press("ArrowLeft")

@@ -291,6 +291,13 @@
     answer(choice);
   });
 
+  // A closed or abandoned tab hands its query back at once, so that another annotator need not wait for the lease.
+  window.addEventListener("pagehide", () => {
+    if (!current) return;
+    const body = JSON.stringify({ annotator: name, code: code || null });
+    navigator.sendBeacon(`/api/v1/queries/${current.query_id}/release`, new Blob([body], { type: "application/json" }));
+  });
+
   if (name) {
     $("who").textContent = `Answering as ${name}`;
     next();

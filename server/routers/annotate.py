@@ -11,8 +11,8 @@ from sqlalchemy import func, or_, select
 
 from server.deps import DatabaseDep, SessionDep, SettingsDep, get_experiment
 from server.live import event_stream, progress_payload
-from server.schemas import LabelIn, LabelOut, NextQuery
-from trainer.store.labels import StoreError, lease_next_query, submit_label, undo_label
+from server.schemas import LabelIn, LabelOut, NextQuery, ReleaseIn
+from trainer.store.labels import StoreError, lease_next_query, release_lease, submit_label, undo_label
 from trainer.store.models import Clip, Experiment, Label, QueryRecord, utcnow
 
 router = APIRouter(prefix="/api/v1", tags=["annotation"])
@@ -141,6 +141,20 @@ def undo(
     except StoreError as err:
         raise HTTPException(err.status, err.message) from None
     return {"query_id": query_id, "undone": True}
+
+
+@router.post("/queries/{query_id}/release")
+def release(query_id: int, body: ReleaseIn, session: SessionDep) -> dict:
+    """Hand a leased query back now; the label page sends this when its tab is closed or left."""
+    query = session.get(QueryRecord, query_id)
+    if query is None:
+        raise HTTPException(404, f"no query {query_id}")
+    visible_experiment(session, query.experiment_id, body.code)
+    try:
+        released = release_lease(session, query_id, body.annotator)
+    except StoreError as err:
+        raise HTTPException(err.status, err.message) from None
+    return {"query_id": query_id, "released": released}
 
 
 def annotation_state(session, experiment: Experiment, now: datetime | None = None) -> dict:

@@ -140,3 +140,16 @@ def undo_label(session: Session, query_id: int, annotator_name: str, lease_secon
     query.status, query.leased_to, query.leased_at = "leased", annotator.id, now
     query.lease_expires_at = now + timedelta(seconds=lease_seconds)
     return query
+
+
+def release_lease(session: Session, query_id: int, annotator_name: str) -> bool:
+    """Give a leased query back at once (the annotator closed the tab) instead of when its lease expires.
+    Releasing a query one does not hold changes nothing, so a repeated or late release is harmless."""
+    query = session.get(QueryRecord, query_id)
+    if query is None:
+        raise StoreError(404, f"no query {query_id}")
+    annotator = get_annotator(session, annotator_name)
+    if query.status != "leased" or query.leased_to != annotator.id:
+        return False
+    query.status, query.leased_to, query.leased_at, query.lease_expires_at = "pending", None, None, None
+    return True
