@@ -16,8 +16,8 @@ AUTH = {"Authorization": f"Bearer {TOKEN}"}
 
 
 @pytest.fixture
-def client(tmp_path):
-    settings = Settings(data_dir=tmp_path, api_token=TOKEN, lease_seconds=60)
+def client(tmp_path, database_url):
+    settings = Settings(data_dir=tmp_path, api_token=TOKEN, lease_seconds=60, database_url=database_url)
     with TestClient(create_app(settings)) as c:
         yield c
 

@@ -5,9 +5,11 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from trainer.loop import METHODS, Experiment, ExperimentConfig, read_jsonl, run_experiment
+from trainer.loop.config import json_safe
 
 ITERATION_KEYS = {
     "iteration",
@@ -67,6 +69,14 @@ def test_every_method_runs_two_iterations(method, tmp_path):
         assert all(q["policy_x"] == q["policy_i"] and q["episode_x"] != q["episode_i"] for q in queries)
     for it in iterations:
         assert (tmp_path / "policies" / f"{it['policy_id']}.pt").exists()
+    for name in ("iterations.jsonl", "queries.jsonl"):  # strict JSON: browsers and PostgreSQL refuse NaN
+        text = (tmp_path / name).read_text()
+        assert all(bad not in text for bad in ("NaN", "Infinity")), name
+
+
+def test_json_safe_turns_non_finite_numbers_into_none():
+    value = {"a": float("nan"), "b": [1.5, float("inf"), {"c": -float("inf")}], "d": (2, np.float64("nan")), "e": "x"}
+    assert json_safe(value) == {"a": None, "b": [1.5, None, {"c": None}], "d": [2, None], "e": "x"}
 
 
 def test_interrupted_run_resumes_as_if_uninterrupted(tmp_path):

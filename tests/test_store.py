@@ -20,8 +20,8 @@ T = 16
 
 
 @pytest.fixture
-def db(tmp_path):
-    database = Database(f"sqlite:///{tmp_path / 'dapper.db'}")
+def db(database_url):
+    database = Database(database_url)
     yield database
     database.dispose()
 
@@ -48,13 +48,15 @@ def queries(n: int, start: int = 0) -> list[Query]:
     return [Query(start + k, 1, f"seed-{k:02d}", 0, "it-0001", k, f, f + 1.0) for k in range(n)]
 
 
-def test_migrations_build_the_schema_on_a_real_file(db, tmp_path):
+def test_migrations_build_the_schema_on_a_real_file(tmp_path):
+    db = Database(f"sqlite:///{tmp_path / 'dapper.db'}")
     con = sqlite3.connect(tmp_path / "dapper.db")
     tables = {r[0] for r in con.execute("select name from sqlite_master where type='table'")}
     assert {"experiments", "iterations", "policies", "clips", "queries", "labels", "annotators"} <= tables
     assert con.execute("select version_num from alembic_version").fetchone() == ("0001",)
     assert con.execute("pragma journal_mode").fetchone() == ("wal",)
     Database(db.url).dispose()  # migrating again is a no-op
+    db.dispose()
 
 
 @pytest.mark.parametrize(
@@ -108,8 +110,8 @@ def test_an_expired_lease_frees_the_query(db):
         submit_label(s, qid, "ann", "left")
 
 
-def test_concurrent_annotators_never_share_a_query_and_lose_no_label(tmp_path):
-    url = f"sqlite:///{tmp_path / 'dapper.db'}"
+def test_concurrent_annotators_never_share_a_query_and_lose_no_label(database_url):
+    url = database_url
     first = Database(url)
     exp = new_experiment(first)
     DatabaseAnnotator(first, exp, seed=0).request(queries(60))

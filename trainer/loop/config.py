@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
@@ -76,10 +77,22 @@ class ExperimentConfig:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
+def json_safe(value):
+    """``value`` with every NaN or infinity replaced by None: "not measured" in strict JSON, which browsers and
+    PostgreSQL's JSON columns require (Python's json writes a bare NaN that neither accepts)."""
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [json_safe(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
 def append_jsonl(path: Path, rows: list[dict]) -> None:
     with path.open("a") as fh:
         for row in rows:
-            fh.write(json.dumps(row) + "\n")
+            fh.write(json.dumps(json_safe(row), allow_nan=False) + "\n")
         fh.flush()
         os.fsync(fh.fileno())
 
@@ -91,7 +104,7 @@ def read_jsonl(path: Path) -> list[dict]:
     rows = []
     for line in path.read_text().splitlines():
         try:
-            rows.append(json.loads(line))
+            rows.append(json_safe(json.loads(line)))
         except json.JSONDecodeError:
             break
     return rows

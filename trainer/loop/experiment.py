@@ -26,7 +26,7 @@ import torch
 from trainer.annotators import Annotator, Query, make_annotator
 from trainer.features.extractor import d_pref, policy_features
 from trainer.features.tasks import Task, get_task, named
-from trainer.loop.config import ExperimentConfig, append_jsonl, read_jsonl
+from trainer.loop.config import ExperimentConfig, append_jsonl, json_safe, read_jsonl
 from trainer.loop.methods import Method, get_method
 from trainer.preference.archive import ArchiveEntry, PolicyArchive, seed_policy, write_json_atomic
 from trainer.preference.discriminator import Discriminator
@@ -375,6 +375,7 @@ class Experiment:
             **sample_info,
             **fit_stats,
         }
+        line = json_safe(line)
         append_jsonl(self.out / "queries.jsonl", rows)
         append_jsonl(self.out / "iterations.jsonl", [line])
         self.iterations.append(line)

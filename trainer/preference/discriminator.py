@@ -108,9 +108,9 @@ class Discriminator:
         target = torch.as_tensor(y != 0.5, dtype=torch.float32)
         stats = {
             "pairs": len(y),
-            "discriminable": float(target.mean()) if len(y) else float("nan"),
-            "loss": float("nan"),
-            "accuracy": float("nan"),
+            "discriminable": float(target.mean()) if len(y) else None,
+            "loss": None,
+            "accuracy": None,
         }
         if len(y) == 0 or target.min() == target.max():
             return stats

@@ -121,7 +121,7 @@ class PreferenceRewardModel:
         """
         c = self.cfg
         decided = np.isin(pairs.y, (0.0, 1.0))
-        stats = {"pairs": int(decided.sum()), "loss": float("nan"), "accuracy": float("nan"), "pseudo_labels": 0.0}
+        stats = {"pairs": int(decided.sum()), "loss": None, "accuracy": None, "pseudo_labels": 0.0}
         if not decided.any():
             return stats
         xi, xv = task_inputs(pairs.features_x[decided], self.task)
