@@ -137,7 +137,7 @@ def test_access_code_and_paused_experiments(client):
 def test_policies_iterations_and_media(client, tmp_path):
     e = create(client)
     assert client.get(f"/api/v1/experiments/{e['id']}/iterations", headers=AUTH).json() == []
-    if client.app.state.db.url.startswith("sqlite"):  # only SQLite ever stored a NaN (older logs)
+    if client.app.state.db.url.startswith("sqlite"):  # older SQLite rows hold NaN: pydantic sends null
         with client.app.state.db.session() as s:
             s.add(Iteration(experiment_id=e["id"], index=1, metrics={"iteration": 1, "loss": float("nan")}))
         its = client.get(f"/api/v1/experiments/{e['id']}/iterations", headers=AUTH)

@@ -12,7 +12,7 @@ from sqlalchemy import case, func, select
 from server.deps import DatabaseDep, Researcher, SessionDep, SettingsDep, get_experiment
 from server.live import event_stream, progress_payload
 from server.schemas import ExperimentAction, ExperimentCreate, ExperimentOut, PolicyOut, QueryOut
-from trainer.loop.config import ExperimentConfig, json_safe
+from trainer.loop.config import ExperimentConfig
 from trainer.store.models import (
     QUERY_STATUSES,
     Annotator,
@@ -105,8 +105,7 @@ def control_experiment(experiment_id: int, action: ExperimentAction, session: Se
 
 @router.get("/{experiment_id}/iterations")
 def list_iterations(experiment_id: int, session: SessionDep) -> list[dict]:
-    # Rows written before logs were strict JSON may hold NaN, which a JSON response cannot carry.
-    return [json_safe(it.metrics) for it in get_experiment(session, experiment_id).iterations]
+    return [it.metrics for it in get_experiment(session, experiment_id).iterations]
 
 
 @router.get("/{experiment_id}/policies", response_model=list[PolicyOut])
