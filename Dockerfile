@@ -10,6 +10,6 @@ COPY server server
 COPY labeling_ui labeling_ui
 # Editable, so that the migrations in /app/alembic sit where trainer/store/db.py looks for them.
 RUN pip install --no-cache-dir "torch==2.13.0" --index-url https://download.pytorch.org/whl/cpu \
-    && pip install --no-cache-dir -e .
+    && pip install --no-cache-dir -e ".[postgres]"
 ENV MUJOCO_GL=egl DAPPER_DATA_DIR=/data
 ENTRYPOINT ["dapper"]

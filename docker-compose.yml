@@ -1,5 +1,6 @@
 # Server and worker from one image, sharing the SQLite database and the media folder on the `data` volume.
-# `docker compose up` serves http://localhost:8000 (API docs at /docs); the researcher token is
+# `docker compose up` serves http://localhost:8000 (dashboard at /experiments, label pages at /label/ID, API docs
+# at /docs); the researcher token is
 # DAPPER_API_TOKEN from the environment, or generated on first start, printed in the server's log and kept in
 # /data/api_token. Docker does not run on the development machines: this file is kept minimal and checked by
 # hand. For PostgreSQL, set DAPPER_DATABASE_URL on both services.
