@@ -76,7 +76,8 @@ def serve(settings: Settings, announce: bool = True) -> None:
 
     token, generated = ensure_token(settings)
     if announce:
-        print(f"dapper serve: http://{settings.host}:{settings.port} (API docs at /docs)", flush=True)
+        base = f"http://{settings.host}:{settings.port}"
+        print(f"dapper serve: {base} (dashboard {base}/experiments, API docs {base}/docs)", flush=True)
         if generated:
             print(f"  researcher token (generated, kept in {settings.data_dir / 'api_token'}): {token}", flush=True)
     # Open event streams (waiting label pages) would hold a shutdown forever: give them a few seconds.
