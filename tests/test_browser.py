@@ -89,6 +89,7 @@ def clips_play(pg) -> None:
     after = pg.evaluate("[...document.querySelectorAll('#query-screen video')].map(v => v.currentTime)")
     assert len(after) == 3
     assert all(a != b for a, b in zip(after, before, strict=True)), (before, after)
+    assert max(after) - min(after) < 0.25, f"the clips are not in sync: {after}"
 
 
 def test_label_page_with_a_live_trainer(platform, page, browser):
@@ -100,6 +101,11 @@ def test_label_page_with_a_live_trainer(platform, page, browser):
     page.click("#name-form button[type=submit]")
     page.wait_for_selector("#query-screen", state="visible", timeout=240_000)
     clips_play(page)
+    page.select_option("#speed", "0.5")
+    rates = page.evaluate("[...document.querySelectorAll('#query-screen video')].map(v => v.playbackRate)")
+    assert rates == [0.5, 0.5, 0.5]
+    clips_play(page)
+    page.select_option("#speed", "1")
     page.screenshot(path=SHOTS / "label_query.png", full_page=True)
     assert page.inner_text("#batch-progress") == "This batch: 0 of 5 answered"
 
