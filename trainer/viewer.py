@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import signal
 import socket
 import threading
 import time
@@ -206,15 +207,24 @@ def serve(replay: Replay, host: str = "127.0.0.1", port: int = 8080) -> None:
         robot.show(qpos[0])
         # viser moves on to the next free port when the one asked for is taken, and binds a free one for 0.
         print(f"dapper view: http://{host}:{server.get_port()} (policy {replay.key}, {n} frames)", flush=True)
-        deadline = time.monotonic()
-        while True:
-            # After a stall, go on from now rather than racing through the missed frames.
-            deadline = max(deadline + STEP_DT / SPEEDS[speed.value], time.monotonic() - STEP_DT)
-            time.sleep(max(0.0, deadline - time.monotonic()))
-            if playing.value and n > 1:
-                timeline.value = (int(timeline.value) + 1) % n  # its callback poses the robot
+        # Ctrl-C (or a TERM) ends the loop through a flag: a KeyboardInterrupt raised inside viser's own calls
+        # could leave one of its locks taken, and then stopping the server hangs (seen under load in CI).
+        leave = threading.Event()
+        previous = {sig: signal.signal(sig, lambda *_: leave.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            deadline = time.monotonic()
+            while not leave.is_set():
+                # After a stall, go on from now rather than racing through the missed frames.
+                deadline = max(deadline + STEP_DT / SPEEDS[speed.value], time.monotonic() - STEP_DT)
+                if leave.wait(max(0.0, deadline - time.monotonic())):
+                    break
+                if playing.value and n > 1:
+                    timeline.value = (int(timeline.value) + 1) % n  # its callback poses the robot
+        finally:
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
     except KeyboardInterrupt:
-        pass  # Ctrl-C is how one leaves the viewer: not an error
+        pass  # Ctrl-C while the scene is being built: leaving is not an error
     finally:
         with contextlib.redirect_stdout(io.StringIO()):  # and its "Server stopped"
             server.stop()
