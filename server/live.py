@@ -7,6 +7,7 @@ import json
 from collections.abc import AsyncIterator, Callable
 
 from fastapi import Request
+from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import StreamingResponse
 from sqlalchemy.orm import Session
 
@@ -32,12 +33,17 @@ def event_stream(
     """Server-sent events: ``payload`` whenever it changes, checked every second, and a comment every 15 s so
     that proxies keep the connection open."""
 
+    def poll() -> str | None:
+        with db.session() as s:
+            experiment = s.get(Experiment, experiment_id)
+            return json.dumps(payload(s, experiment)) if experiment is not None else None
+
     async def stream() -> AsyncIterator[str]:
         last, quiet = None, 0
         while not await request.is_disconnected():
-            with db.session() as s:
-                experiment = s.get(Experiment, experiment_id)
-                data = json.dumps(payload(s, experiment)) if experiment is not None else None
+            # In a worker thread: the database lock must never be awaited on the event loop, or a request that
+            # holds it while its response is being sent waits for the loop, which waits for the lock.
+            data = await run_in_threadpool(poll)
             if data is None:
                 yield "event: gone\ndata: {}\n\n"
                 return

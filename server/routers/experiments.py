@@ -6,6 +6,7 @@ import json
 from collections.abc import Iterator
 
 from fastapi import APIRouter, HTTPException, Query, Request
+from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse, StreamingResponse
 from sqlalchemy import case, func, select
 
@@ -206,6 +207,11 @@ def events(experiment_id: int, request: Request, db: DatabaseDep) -> StreamingRe
 REFERENCE_LIMIT = 50 * 1024 * 1024
 
 
+def _check_experiment(db, experiment_id: int) -> None:
+    with db.session() as s:
+        get_experiment(s, experiment_id)
+
+
 def _set_reference(session, experiment_id: int, path: str, policy_id: int | None) -> dict:
     for old in session.scalars(select(Clip).where(Clip.experiment_id == experiment_id, Clip.kind == "reference")):
         session.delete(old)
@@ -221,8 +227,7 @@ def _set_reference(session, experiment_id: int, path: str, policy_id: int | None
 )
 async def upload_reference(experiment_id: int, request: Request, db: DatabaseDep, settings: SettingsDep) -> dict:
     """Upload the reference clip shown above the candidates (a WebM file as the request body)."""
-    with db.session() as s:
-        get_experiment(s, experiment_id)
+    await run_in_threadpool(_check_experiment, db, experiment_id)  # never the DB lock on the event loop
     if request.headers.get("content-type", "").split(";")[0].strip() != "video/webm":
         raise HTTPException(415, "send the clip as the body with Content-Type: video/webm")
     body = await request.body()
@@ -232,8 +237,12 @@ async def upload_reference(experiment_id: int, request: Request, db: DatabaseDep
     target = settings.media / relative
     target.parent.mkdir(parents=True, exist_ok=True)
     target.write_bytes(body)
-    with db.session() as s:
-        return _set_reference(s, experiment_id, relative, None)
+
+    def store() -> dict:
+        with db.session() as s:
+            return _set_reference(s, experiment_id, relative, None)
+
+    return await run_in_threadpool(store)
 
 
 @router.post("/{experiment_id}/reference/{policy_id}")
