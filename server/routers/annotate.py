@@ -7,12 +7,19 @@ from datetime import datetime
 
 from fastapi import APIRouter, HTTPException, Query, Request, Response
 from fastapi.responses import StreamingResponse
-from sqlalchemy import func, or_, select
+from sqlalchemy import func, select
 
 from server.deps import DatabaseDep, SessionDep, SettingsDep, get_experiment
 from server.live import event_stream, progress_payload
 from server.schemas import LabelIn, LabelOut, NextQuery, ReleaseIn
-from trainer.store.labels import StoreError, lease_next_query, release_lease, submit_label, undo_label
+from trainer.store.labels import (
+    StoreError,
+    free_to_lease,
+    lease_next_query,
+    release_lease,
+    submit_label,
+    undo_label,
+)
 from trainer.store.models import Clip, Experiment, Label, QueryRecord, utcnow
 
 router = APIRouter(prefix="/api/v1", tags=["annotation"])
@@ -57,6 +64,16 @@ def reference_url(session, experiment_id: int) -> str | None:
     return f"/media/{clip.path}" if clip else None
 
 
+def answered(session, experiment_id: int, iteration: int | None = None) -> int:
+    """Labels of the experiment (of one batch when ``iteration`` is given)."""
+    stmt = (
+        select(func.count(Label.id))
+        .join(QueryRecord, QueryRecord.id == Label.query_id)
+        .where(QueryRecord.experiment_id == experiment_id)
+    )
+    return session.scalar(stmt if iteration is None else stmt.where(QueryRecord.iteration == iteration))
+
+
 @router.get(
     "/experiments/{experiment_id}/queries/next",
     response_model=NextQuery,
@@ -82,18 +99,15 @@ def next_query(
     earlier = session.scalar(queries.where(QueryRecord.iteration < query.iteration))
     planned = min(experiment.config.get("queries_per_iteration", in_batch), experiment.max_queries - earlier)
     x_url, i_url = _clip_url(session, query.clip_x_id), _clip_url(session, query.clip_i_id)
-    answered = select(func.count(Label.id)).join(QueryRecord, QueryRecord.id == Label.query_id)
     return NextQuery(
         query_id=query.id,
         iteration=query.iteration,
         left_url=x_url if query.left_is_x else i_url,
         right_url=i_url if query.left_is_x else x_url,
         reference_url=reference_url(session, experiment_id),
-        batch_answered=session.scalar(
-            answered.where(QueryRecord.experiment_id == experiment_id, QueryRecord.iteration == query.iteration)
-        ),
+        batch_answered=answered(session, experiment_id, query.iteration),
         batch_total=max(in_batch, planned),
-        answered_total=session.scalar(answered.where(QueryRecord.experiment_id == experiment_id)),
+        answered_total=answered(session, experiment_id),
         max_queries=experiment.max_queries,
         lease_expires_at=query.lease_expires_at,
     )
@@ -161,18 +175,7 @@ def annotation_state(session, experiment: Experiment, now: datetime | None = Non
     """What an annotator's page shows around the clips: the trainer's phase and ETA while nothing is waiting,
     why nothing can be answered, and how many queries are free to take."""
     now = now or utcnow()
-    free = select(func.count(QueryRecord.id)).where(
-        QueryRecord.experiment_id == experiment.id,
-        or_(
-            QueryRecord.status == "pending",
-            (QueryRecord.status == "leased") & (QueryRecord.lease_expires_at <= now),
-        ),
-    )
-    answered = (
-        select(func.count(Label.id))
-        .join(QueryRecord, QueryRecord.id == Label.query_id)
-        .where(QueryRecord.experiment_id == experiment.id)
-    )
+    free = select(func.count(QueryRecord.id)).where(QueryRecord.experiment_id == experiment.id, free_to_lease(now))
     return {
         **progress_payload(experiment),
         "name": experiment.name,
@@ -181,7 +184,7 @@ def annotation_state(session, experiment: Experiment, now: datetime | None = Non
         "human": experiment.annotator == "human",
         "scripted_text": None if experiment.annotator == "human" else scripted_text(experiment),
         "available": session.scalar(free),
-        "answered_total": session.scalar(answered),
+        "answered_total": answered(session, experiment.id),
         "max_queries": experiment.max_queries,
     }
 

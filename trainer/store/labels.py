@@ -37,6 +37,14 @@ def get_annotator(session: Session, name: str) -> Annotator:
     return annotator
 
 
+def free_to_lease(now: datetime):
+    """The queries anyone may take now: pending ones, and leased ones whose lease has expired."""
+    return or_(
+        QueryRecord.status == "pending",
+        (QueryRecord.status == "leased") & (QueryRecord.lease_expires_at <= now),
+    )
+
+
 def lease_next_query(
     session: Session, experiment_id: int, annotator_name: str, lease_seconds: float, now: datetime | None = None
 ) -> QueryRecord | None:
@@ -60,10 +68,7 @@ def lease_next_query(
         select(QueryRecord)
         .where(
             QueryRecord.experiment_id == experiment_id,
-            or_(
-                QueryRecord.status == "pending",
-                (QueryRecord.status == "leased") & (QueryRecord.lease_expires_at <= now),
-            ),
+            free_to_lease(now),
         )
         .order_by(QueryRecord.id)
         .limit(1)
