@@ -10,6 +10,8 @@ import pytest
 
 from trainer.loop import METHODS, Experiment, ExperimentConfig, read_jsonl, run_experiment
 from trainer.loop.config import json_safe
+from trainer.loop.report import Run, colour
+from trainer.loop.sweep import sweep_specs
 
 ITERATION_KEYS = {
     "iteration",
@@ -109,6 +111,33 @@ def test_another_config_in_the_same_directory_is_refused(tmp_path):
         Experiment(tiny("dapper", max_queries=10), tmp_path)
 
 
+def test_runs_stored_before_a_field_existed_resume_with_its_old_value(tmp_path):
+    run_experiment(tiny("baseline", max_queries=10), tmp_path)
+    path = tmp_path / "config.json"
+    stored = json.loads(path.read_text())
+    del stored["init_spread"]
+    path.write_text(json.dumps(stored))
+    assert Experiment(tiny("baseline", max_queries=20), tmp_path).run()["iterations"] == 2
+    with pytest.raises(ValueError, match=r"init_spread: 0\.0 there, 0\.5 here"):
+        Experiment(tiny("baseline", max_queries=20, init_spread=0.5), tmp_path)
+
+
+def test_init_spread_starts_each_policy_somewhere_else(tmp_path):
+    run_experiment(tiny("dapper-no-rd", max_queries=15, init_spread=0.8), tmp_path)
+    heights = [it["features"]["body_height"] for it in read_jsonl(tmp_path / "iterations.jsonl")]
+    assert len(heights) == 3 and max(heights) - min(heights) > 3.0
+
+
+def test_variants_are_named_apart_from_their_method(tmp_path):
+    specs = sweep_specs(ExperimentConfig(beta=0.9), ["dapper"], [0.3], [1], tmp_path)
+    assert Path(specs[0].out).name == "dapper_medium_s1_beta0.9"
+    base = {"method": "dapper", "threshold": 0.3, "task": "posture", "preset": "fast"}
+    stored_before = Run(tmp_path, base | {"beta": 0.6}, [], {})  # no init_spread: stored before it existed
+    spread = Run(tmp_path, base | {"beta": 0.6, "init_spread": 0.5}, [], {})
+    assert (stored_before.label, spread.label) == ("dapper", "dapper (start ±0.5)")
+    assert colour(stored_before.label) != colour(spread.label)
+
+
 @pytest.mark.parametrize(
     ("field", "value", "message"),
     [
@@ -118,6 +147,7 @@ def test_another_config_in_the_same_directory_is_refused(tmp_path):
         ("preset", "huge", "choose one of: tiny, fast, paper"),
         ("annotator", "gpt", "simulated, noisy, overconfident"),
         ("max_queries", 0, "max_queries must be at least 1"),
+        ("init_spread", 2.0, "init_spread must be in"),
     ],
 )
 def test_bad_choices_are_named(field, value, message):

@@ -84,6 +84,21 @@ def test_training_is_reproducible_under_a_seed(tiny_cfg):
     assert np.array_equal(a.policy(obs), b.policy(obs))
 
 
+def test_a_fresh_policy_starts_at_its_initial_command(tiny_cfg):
+    cfg = replace(tiny_cfg, num_iterations=0)
+    reward = FeatureTargetReward(get_task("posture"))
+    crouch = np.zeros(22)
+    crouch[0] = -0.6  # body height command: 52 cm at 0, 25 cm at -1
+    neutral, low = train_policy(cfg, reward, seed=0), train_policy(cfg, reward, seed=0, initial_action=crouch)
+    obs = np.random.default_rng(2).normal(size=(4, low.policy.meta["num_obs"]))
+    assert np.allclose(low.policy(obs), crouch, atol=0.05)
+    assert np.allclose(neutral.policy(obs), 0.0, atol=0.05)
+    height = [
+        np.nanmean(generate_trajectories(r.policy, cfg, 4, seed=3).episode_features[:, 0]) for r in (neutral, low)
+    ]
+    assert height[0] - height[1] > 8.0  # 0.6 of the 27 cm between action 0 and -1 is 16 cm
+
+
 def test_evaluation_reports_benchmark_metrics(tiny_cfg):
     cfg = replace(tiny_cfg, num_iterations=1)
     task = get_task("posture")

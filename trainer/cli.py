@@ -21,6 +21,12 @@ def _experiment_args(p: argparse.ArgumentParser, many: bool) -> None:
     p.add_argument("--queries-per-iteration", type=int, default=10, help="N (default 10)")
     p.add_argument("--alpha", type=float, default=1e-3, help="query-sampling temperature (default 1e-3)")
     p.add_argument("--beta", type=float, default=0.6, help="weight of R_D in the policy reward (default 0.6)")
+    p.add_argument(
+        "--init-spread",
+        type=float,
+        default=0.0,
+        help="start each from-scratch policy at a random command within +-this on the task's features (default 0)",
+    )
     p.add_argument("--ppo-iterations", type=int, default=None, help="override J, the PPO iterations per policy")
     p.add_argument("--out", type=Path, required=True)
     if many:
@@ -75,6 +81,7 @@ def _config(args: argparse.Namespace, **fields: object):
         queries_per_iteration=args.queries_per_iteration,
         alpha=args.alpha,
         beta=args.beta,
+        init_spread=args.init_spread,
         ppo_iterations=args.ppo_iterations,
         **fields,
     ).validated()

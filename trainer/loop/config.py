@@ -7,6 +7,7 @@ import math
 import os
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
+from typing import ClassVar
 
 from trainer.annotators import ANNOTATOR_KINDS, parse_threshold
 from trainer.features.tasks import get_task
@@ -42,6 +43,9 @@ class ExperimentConfig:
     rd_partners: int = 24
     """R_D averages D over at most this many archived policies (a seeded subset per iteration): D runs for
     every environment and step against each of them, about 0.1 ms per partner and step on 2 cores."""
+    init_spread: float = 0.0
+    """Each from-scratch policy starts at a command drawn uniformly in +-init_spread (action units) on the task's
+    features instead of at the controller's neutral gait (0: always neutral; the baseline draws once)."""
     ppo_iterations: int | None = None
     """J override, e.g. the baseline's J in {300, 30, 10} of the calculation-time study."""
     nthread: int | None = None
@@ -50,6 +54,8 @@ class ExperimentConfig:
 
     RESUMABLE = ("max_queries", "stop_at_convergence", "nthread", "poll_interval")
     """Fields a resumed run may change."""
+    ADDED_LATER: ClassVar[dict[str, object]] = {"init_spread": 0.0}
+    """Fields newer than some stored runs, with the value those runs had."""
 
     def validated(self) -> ExperimentConfig:
         """Check every choice (a ValueError naming the bad field and the choices) and resolve defaults."""
@@ -64,6 +70,8 @@ class ExperimentConfig:
         for name in ("max_queries", "queries_per_iteration"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
+        if not 0.0 <= self.init_spread <= 1.0:
+            raise ValueError(f"init_spread must be in [0, 1] (action units), got {self.init_spread}")
         if not 0.0 <= self.beta <= 1.0:
             raise ValueError(f"beta must be in [0, 1], got {self.beta}")
         seeds = self.seed_policies
@@ -75,6 +83,16 @@ class ExperimentConfig:
 
     def to_dict(self) -> dict:
         return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+VARIANT_FIELDS = ("alpha", "beta", "init_spread", "ppo_iterations")
+"""Hyper-parameters that make a run a variant of its method when they differ from the defaults."""
+
+
+def variant(config: dict) -> dict[str, object]:
+    """The ``VARIANT_FIELDS`` of a run's config (a stored run's included) that differ from the defaults."""
+    config = ExperimentConfig.ADDED_LATER | config
+    return {k: config[k] for k in VARIANT_FIELDS if k in config and config[k] != getattr(ExperimentConfig, k)}
 
 
 def json_safe(value):

@@ -28,7 +28,13 @@ from trainer.features.extractor import d_pref, policy_features
 from trainer.features.tasks import Task, get_task, named
 from trainer.loop.config import ExperimentConfig, append_jsonl, json_safe, read_jsonl
 from trainer.loop.methods import Method, get_method
-from trainer.preference.archive import ArchiveEntry, PolicyArchive, seed_policy, write_json_atomic
+from trainer.preference.archive import (
+    ArchiveEntry,
+    PolicyArchive,
+    random_command,
+    seed_policy,
+    write_json_atomic,
+)
 from trainer.preference.discriminator import Discriminator
 from trainer.preference.reward_model import PreferencePairs, PreferenceRewardModel
 from trainer.preference.rewards import CombinedReward, DiscriminabilityReward, DistanceReward
@@ -85,7 +91,7 @@ class Experiment:
         path = self.out / "config.json"
         mine = self.cfg.to_dict()
         if path.exists():
-            theirs = json.loads(path.read_text())
+            theirs = ExperimentConfig.ADDED_LATER | json.loads(path.read_text())
             diff = [k for k in mine if k not in ExperimentConfig.RESUMABLE and theirs.get(k) != mine[k]]
             if diff:
                 detail = ", ".join(f"{k}: {theirs.get(k)!r} there, {mine[k]!r} here" for k in diff)
@@ -225,7 +231,10 @@ class Experiment:
         resume = None
         if not self.method.from_scratch and i > 1:
             resume = torch.load(self.archive.root / f"it-{i - 1:04d}.state.pt", weights_only=False)
-        result = train_policy(self.ppo, reward_fn, self._seed("train", i), on_step, resume=resume)
+        start = None
+        if self.cfg.init_spread > 0 and resume is None and self.ppo.action_space == "gait":
+            start = random_command(self.task, np.random.default_rng(self._seed("init", i)), self.cfg.init_spread)
+        result = train_policy(self.ppo, reward_fn, self._seed("train", i), on_step, resume, start)
         if not self.method.from_scratch:
             torch.save(result.state, self.archive.root / f"it-{i:04d}.state.pt")
             stale = self.archive.root / f"it-{i - 2:04d}.state.pt"

@@ -18,7 +18,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from trainer.features.tasks import FEATURE_INDEX, FEATURES, get_task
-from trainer.loop.config import read_jsonl
+from trainer.loop.config import read_jsonl, variant
 from trainer.loop.methods import METHODS
 from trainer.loop.sweep import threshold_label
 
@@ -26,9 +26,16 @@ PHASES = ("policy_learning_s", "query_collection_s", "reward_update_s")
 LINE_STYLES = ("-", "--", ":", "-.")
 
 
-def colour(method: str) -> str:
-    """One colour per method in every figure."""
-    return f"C{list(METHODS).index(method) % 10}" if method in METHODS else "grey"
+VARIANT_NAMES = {"alpha": "α={}", "beta": "β={}", "init_spread": "start ±{}", "ppo_iterations": "J={}"}
+"""How a figure's legend names the hyper-parameters of a variant (``trainer.loop.config.VARIANT_FIELDS``)."""
+
+
+def colour(label: str) -> str:
+    """One colour per method in every figure, another for its variants."""
+    method, _, variant = label.partition(" ")
+    if method not in METHODS:
+        return "grey"
+    return f"C{(list(METHODS).index(method) + (len(METHODS) if variant else 0)) % 10}"
 
 
 @dataclass
@@ -39,8 +46,14 @@ class Run:
     summary: dict
 
     @property
+    def label(self) -> str:
+        """The method's name, with the hyper-parameters that differ from the defaults."""
+        changed = [VARIANT_NAMES[k].format(v) for k, v in variant(self.config).items()]
+        return f"{self.config['method']} ({', '.join(changed)})" if changed else self.config["method"]
+
+    @property
     def key(self) -> tuple[str, float]:
-        return self.config["method"], self.config["threshold"]
+        return self.label, self.config["threshold"]
 
     @property
     def convergence_queries(self) -> float:
@@ -159,11 +172,11 @@ def figure_ex1a(runs: list[Run], path: Path) -> None:
 def figure_ex1b(runs: list[Run], path: Path) -> None:
     """Learned policies in the plane of the task's first two features, coloured by the queries behind them;
     grey crosses are the archive's seed policies."""
-    methods = sorted({r.config["method"] for r in runs})
+    methods = sorted({r.label for r in runs})
     fig = Figure(figsize=(4 * len(methods) + 1, 4), layout="constrained")
     axes = fig.subplots(1, len(methods), squeeze=False)
     for ax, method in zip(axes[0], methods, strict=True):
-        group = [r for r in runs if r.config["method"] == method]
+        group = [r for r in runs if r.label == method]
         task = get_task(group[0].config["task"])
         a, b = task.feature_names[:2] if len(task.feature_names) > 1 else (task.feature_names[0],) * 2
         for r in group:
@@ -236,11 +249,11 @@ def figure_d_pref_curve(runs: list[Run], path: Path) -> None:
     thresholds = sorted({r.config["threshold"] for r in runs})
     labelled = set()
     for r in runs:
-        key = f"{r.config['method']} ({threshold_label(r.config['threshold'])})"
+        key = f"{r.label}, {threshold_label(r.config['threshold'])}"
         ax.plot(
             [it["queries"] for it in r.iterations],
             [it["min_d_pref"] for it in r.iterations],
-            color=colour(r.config["method"]),
+            color=colour(r.label),
             linestyle=LINE_STYLES[thresholds.index(r.config["threshold"]) % len(LINE_STYLES)],
             alpha=0.8,
             label=None if key in labelled else key,

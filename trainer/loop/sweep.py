@@ -17,7 +17,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from trainer.annotators import THRESHOLDS
-from trainer.loop.config import ExperimentConfig
+from trainer.loop.config import ExperimentConfig, variant
 from trainer.loop.experiment import run_experiment
 
 
@@ -35,7 +35,8 @@ def threshold_label(value: float) -> str:
 def sweep_specs(
     base: ExperimentConfig, methods: Iterable[str], thresholds: Iterable[float], seeds: Iterable[int], root: Path
 ) -> list[RunSpec]:
-    """One run per combination, each in ``root/<method>_<threshold>_s<seed>``; every config is validated first.
+    """One run per combination, each in ``root/<method>_<threshold>_s<seed>`` (then ``_<field><value>`` for each
+    hyper-parameter off its default, e.g. ``_beta0.9``); every config is validated first.
 
     Seeds vary slowest, so a sweep cut short has every method and threshold at its first seeds.
     """
@@ -45,7 +46,10 @@ def sweep_specs(
         for threshold in thresholds:
             for method in methods:
                 cfg = replace(base, method=method, threshold=threshold, seed=seed).validated()
-                name = f"{method}_{threshold_label(cfg.threshold)}_s{seed}"
+                name = "_".join(
+                    [method, threshold_label(cfg.threshold), f"s{seed}"]
+                    + [f"{k}{v:g}" for k, v in variant(cfg.to_dict()).items()]
+                )
                 specs.append(RunSpec(cfg, str(root / name)))
     return specs
 

@@ -39,11 +39,18 @@ SEED_COMMAND_RANGE = 0.8
 """Seed policies' commands are uniform in +-0.8 of the action range: the extremes trip the controller."""
 
 
-def seed_policy(task: Task, rng: np.random.Generator) -> Policy:
-    """A fixed gait command drawn uniformly on the task's features: a partner for the first queries."""
+def random_command(task: Task, rng: np.random.Generator, spread: float) -> np.ndarray:
+    """A gait action that is 0 except on the dimensions commanding the task's features, drawn uniformly in
+    +-``spread`` there."""
     dims = [FEATURE_ACTION[n] for n in task.feature_names]
     action = np.zeros(N_GAIT_ACTIONS)
-    action[dims] = rng.uniform(-SEED_COMMAND_RANGE, SEED_COMMAND_RANGE, len(dims))
+    action[dims] = rng.uniform(-spread, spread, len(dims))
+    return action
+
+
+def seed_policy(task: Task, rng: np.random.Generator) -> Policy:
+    """A fixed gait command drawn uniformly on the task's features: a partner for the first queries."""
+    action = random_command(task, rng, SEED_COMMAND_RANGE)
     return Policy.constant(action, {"kind": "seed", "action": action.tolist()})
 
 

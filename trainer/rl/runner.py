@@ -87,11 +87,14 @@ def train_policy(
     seed: int,
     progress: ProgressFn | None = None,
     resume: dict | None = None,
+    initial_action: np.ndarray | None = None,
 ) -> TrainResult:
     """A new policy trained from scratch (fresh weights, fresh environments) on ``reward_fn``.
 
     With ``resume`` (a previous result's ``state``) training continues from that policy instead: the PbRL
     baseline keeps one policy across reward updates. The environments are fresh either way.
+    ``initial_action`` is the fresh policy's starting mean action (its last layer's bias; default 0, the
+    controller's nominal gait).
     """
     start = time.perf_counter()
     seed_everything(seed)
@@ -108,6 +111,8 @@ def train_policy(
             last = [m for m in alg.actor.mlp.modules() if isinstance(m, torch.nn.Linear)][-1]
             last.weight.mul_(cfg.init_output_scale)
             last.bias.zero_()
+            if initial_action is not None:
+                last.bias.copy_(torch.as_tensor(initial_action, dtype=last.bias.dtype))
             alg.actor.distribution.std_param.copy_(torch.as_tensor(cfg.init_std * env.exploration))
         if resume is not None:
             alg.load(resume["algorithm"], None, strict=True)
