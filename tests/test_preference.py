@@ -21,7 +21,9 @@ from trainer.preference import (
     PreferenceRewardModel,
     QuerySampler,
 )
+from trainer.preference.archive import FEATURE_ACTION, SEED_COMMAND_RANGE, seed_commands
 from trainer.sim.env import StepBatch
+from trainer.sim.gait import N_GAIT_ACTIONS
 
 POSTURE = get_task("posture")
 T = 32
@@ -200,3 +202,15 @@ def test_sampler_never_repeats_a_pair():
     picks = sampler.sample(["a", "b", "c", "d", "i"], np.zeros(5), 10, rng, "i", taken)
     assert sorted(picks) == ["b", "d"]
     assert sampler.sample(["a", "c"], np.zeros(2), 3, rng, "i", taken) == []
+
+
+def test_seed_commands_cover_every_stratum_of_each_task_feature():
+    task = get_task("normal")
+    commands = seed_commands(task, 10, np.random.default_rng(0))
+    dims = [FEATURE_ACTION[n] for n in task.feature_names]
+    assert commands.shape == (10, N_GAIT_ACTIONS)
+    others = np.delete(commands, dims, axis=1)
+    assert np.all(others == 0.0)  # speed, turning and foot residuals stay at the controller's defaults
+    strata = np.floor((commands[:, dims] / SEED_COMMAND_RANGE + 1.0) / 2.0 * 10).astype(int)
+    for column in strata.T:  # one seed in each tenth of the +-0.8 range, for every feature
+        assert sorted(column) == list(range(10))

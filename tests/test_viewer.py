@@ -20,7 +20,7 @@ import viser
 
 from trainer.features.tasks import get_task
 from trainer.loop.config import ExperimentConfig
-from trainer.preference.archive import ArchiveEntry, PolicyArchive, seed_policy
+from trainer.preference.archive import ArchiveEntry, PolicyArchive, seed_commands, seed_policy
 from trainer.rl.evaluate import generate_trajectories
 from trainer.rl.policy import Policy
 from trainer.sim.env import MODEL_PATH, QuadrupedEnv
@@ -47,7 +47,7 @@ def viewer_data(tmp_path_factory, tiny_cfg):
         experiment_id = exp.id
     policies = settings.media / "experiments" / str(experiment_id) / "run" / "policies"
     archive = PolicyArchive(policies)
-    policy = seed_policy(get_task("posture"), np.random.default_rng(0))
+    policy = seed_policy(seed_commands(get_task("posture"), 1, np.random.default_rng(0))[0])
     rollout = generate_trajectories(policy, tiny_cfg, 2, seed=0)
     entry = ArchiveEntry("seed-00", "seed", 0, {"body_height": 0.48}, d_pref=0.2)
     archive.add(entry, policy, rollout)

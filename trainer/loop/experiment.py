@@ -6,10 +6,11 @@ queries and its line are written only once its labels are in, each iteration dra
 (seed, iteration), and R_H and D are refitted from fresh weights on the stored labels, so a run that is
 interrupted anywhere and started again with the same directory continues exactly as if it had not stopped.
 
-Iteration 1 needs partners: the archive is seeded with ``seed_policies`` fixed gait commands drawn uniformly
-inside the controller's range on the task's features (no training; only their rollouts are stored). Without a
-seeded archive the simulated annotator answered "can't decide" to everything and every run deadlocked
-(research/dapper_cartoon.md); a seeded archive also lets iteration 1 ask N distinct pairs.
+Iteration 1 needs partners: the archive is seeded with ``seed_policies`` fixed gait commands spread over the
+controller's range on the task's features (a Latin hypercube, ``seed_commands``; no training, only their
+rollouts are stored). Without a seeded archive the simulated annotator answered "can't decide" to everything
+and every run deadlocked (research/dapper_cartoon.md); a seeded archive also lets iteration 1 ask N distinct
+pairs.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from trainer.preference.archive import (
     ArchiveEntry,
     PolicyArchive,
     random_command,
+    seed_commands,
     seed_policy,
     write_json_atomic,
 )
@@ -157,9 +159,10 @@ class Experiment:
         seeds = self.archive.ids("seed")
         if len(seeds) >= self.cfg.seed_policies:
             return
+        commands = seed_commands(self.task, self.cfg.seed_policies, np.random.default_rng(self._seed("seed-design")))
         for k in range(len(seeds), self.cfg.seed_policies):
             self.progress({"phase": "seeding archive", "iteration": 0, "step": k, "steps": self.cfg.seed_policies})
-            policy = seed_policy(self.task, np.random.default_rng(self._seed("seed-policy", k)))
+            policy = seed_policy(commands[k])
             rollout = generate_trajectories(policy, self.ppo, self.ppo.eval_episodes, self._seed("seed-rollout", k))
             f_pi = np.nanmean(rollout.episode_features, axis=0)
             entry = ArchiveEntry(f"seed-{k:02d}", "seed", 0, named(f_pi), float(d_pref(f_pi, self.task)))

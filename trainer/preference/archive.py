@@ -48,10 +48,25 @@ def random_command(task: Task, rng: np.random.Generator, spread: float) -> np.nd
     return action
 
 
-def seed_policy(task: Task, rng: np.random.Generator) -> Policy:
-    """A fixed gait command drawn uniformly on the task's features: a partner for the first queries."""
-    action = random_command(task, rng, SEED_COMMAND_RANGE)
-    return Policy.constant(action, {"kind": "seed", "action": action.tolist()})
+def seed_commands(task: Task, n: int, rng: np.random.Generator) -> np.ndarray:
+    """n gait commands (n, N_GAIT_ACTIONS) for the archive's seed policies: a Latin hypercube in +-0.8 on the
+    task's features, i.e. each feature's range cut into n equal strata with one seed in each.
+
+    Independent uniform draws left every extreme seed of one Posture run on the same side (all three seeds that
+    learned policies could be told apart from leaned back), so R_H only learned "lean forward" and its optimum
+    sat in a corner of the box; stratified seeds put partners far out on both sides of every feature.
+    """
+    dims = [FEATURE_ACTION[name] for name in task.feature_names]
+    strata = np.stack([rng.permutation(n) for _ in dims], axis=1)
+    unit = (strata + rng.uniform(size=strata.shape)) / n
+    commands = np.zeros((n, N_GAIT_ACTIONS))
+    commands[:, dims] = SEED_COMMAND_RANGE * (2.0 * unit - 1.0)
+    return commands
+
+
+def seed_policy(command: np.ndarray) -> Policy:
+    """A policy that always sends one fixed gait command: a partner for the first queries."""
+    return Policy.constant(command, {"kind": "seed", "action": command.tolist()})
 
 
 def write_json_atomic(path: Path, payload: object) -> None:
