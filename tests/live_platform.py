@@ -41,6 +41,7 @@ class Platform:
             except httpx.TransportError:
                 time.sleep(0.1)
         else:
+            self.close()
             raise RuntimeError("server did not come up")
 
     def start_worker(self) -> None:
@@ -73,8 +74,13 @@ class Platform:
         raise AssertionError(f"timed out; last state {e}")
 
     def close(self) -> None:
+        """Stop both processes; one that ignores TERM for 20 s is killed, so no test leaves a server behind."""
         for p in (self.worker, self.server):
             if p is not None and p.poll() is None:
                 p.terminate()
-                p.wait(timeout=20)
+                try:
+                    p.wait(timeout=20)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+                    p.wait()
         self.http.close()
