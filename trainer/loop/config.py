@@ -9,8 +9,9 @@ from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import ClassVar
 
-from trainer.annotators import ANNOTATOR_KINDS, parse_threshold
-from trainer.features.tasks import get_task
+from trainer.annotators import ANNOTATOR_KINDS, Query, parse_threshold
+from trainer.features.extractor import d_pref, policy_features
+from trainer.features.tasks import Task, get_task, named
 from trainer.loop.methods import get_method
 from trainer.rl.config import get_preset
 
@@ -105,6 +106,25 @@ def json_safe(value):
     if isinstance(value, float) and not math.isfinite(value):
         return None
     return value
+
+
+def query_row(query: Query, y: float, task: Task) -> dict:
+    """The ``queries.jsonl`` line of a labelled query: both sides' f in table units and, as the simulated
+    annotator judged them, their d_pref."""
+    fx, fi = policy_features(query.features_x), policy_features(query.features_i)
+    return {
+        "query_id": query.query_id,
+        "iteration": query.iteration,
+        "policy_x": query.policy_x,
+        "episode_x": query.episode_x,
+        "policy_i": query.policy_i,
+        "episode_i": query.episode_i,
+        "features_x": named(fx),
+        "features_i": named(fi),
+        "d_pref_x": float(d_pref(fx, task)),
+        "d_pref_i": float(d_pref(fi, task)),
+        "y": y,
+    }
 
 
 def append_jsonl(path: Path, rows: list[dict]) -> None:

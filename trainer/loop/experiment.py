@@ -25,9 +25,9 @@ import numpy as np
 import torch
 
 from trainer.annotators import Annotator, Query, make_annotator
-from trainer.features.extractor import d_pref, policy_features
+from trainer.features.extractor import d_pref
 from trainer.features.tasks import Task, get_task, named
-from trainer.loop.config import ExperimentConfig, append_jsonl, json_safe, read_jsonl
+from trainer.loop.config import ExperimentConfig, append_jsonl, json_safe, query_row, read_jsonl
 from trainer.loop.methods import Method, get_method
 from trainer.preference.archive import (
     ArchiveEntry,
@@ -337,24 +337,7 @@ class Experiment:
         n = min(self.cfg.queries_per_iteration, self.cfg.max_queries - self.total_queries)
         queries, sample_info = self._make_queries(i, current, n, discriminator)
         answers = self._collect(queries)
-        rows = []
-        for q in queries:
-            fx, fi = policy_features(q.features_x), policy_features(q.features_i)
-            rows.append(
-                {
-                    "query_id": q.query_id,
-                    "iteration": i,
-                    "policy_x": q.policy_x,
-                    "episode_x": q.episode_x,
-                    "policy_i": q.policy_i,
-                    "episode_i": q.episode_i,
-                    "features_x": named(fx),
-                    "features_i": named(fi),
-                    "d_pref_x": float(d_pref(fx, self.task)),
-                    "d_pref_i": float(d_pref(fi, self.task)),
-                    "y": answers[q.query_id],
-                }
-            )
+        rows = [query_row(q, answers[q.query_id], self.task) for q in queries]
         t2 = time.perf_counter()
 
         queries_before = self.total_queries
