@@ -22,6 +22,7 @@ from trainer.preference import (
     QuerySampler,
 )
 from trainer.preference.archive import FEATURE_ACTION, SEED_COMMAND_RANGE, seed_commands
+from trainer.preference.features import task_inputs
 from trainer.sim.env import StepBatch
 from trainer.sim.gait import N_GAIT_ACTIONS
 
@@ -156,6 +157,9 @@ def test_discriminability_reward_follows_the_partial_trajectory():
     restarted = reward(step_batch(episode[:, 0], np.zeros(2, dtype=int)))
     first = d.prob_from_embeddings(d.embed(episode[:, :1])[:, None], d.embed(archive)[None], 256).mean(axis=1)
     assert restarted == pytest.approx(first, abs=0.05)
+    # On the box: a trajectory that holds one step's features is that step's one-step trajectory.
+    inputs, _ = task_inputs(episode[:, 0], POSTURE)
+    assert reward.on_box(inputs) == pytest.approx(first, abs=0.05)
 
 
 def test_distance_reward_by_hand():
@@ -179,6 +183,24 @@ def test_combined_reward_weights():
     assert both(step_batch(f, np.array([0])))[0] == pytest.approx(2.0 * (0.4 * r_h + 0.6 * r_d))
     alone = CombinedReward(model, None, beta=0.6, scale=2.0)  # no R_D: beta has nothing to weigh
     assert alone(step_batch(f, np.array([0])))[0] == pytest.approx(2.0 * r_h)
+
+
+def test_standardised_diversity_has_the_spread_of_r_h_over_the_box():
+    model = PreferenceRewardModel(POSTURE, seed=0)
+    archive = np.array([[45.0, 0.0, 0.4, 50.0, 50.0, 0.0]])
+    combined = CombinedReward(model, DistanceReward(POSTURE, archive), beta=0.6, scale=1.0, standardise_diversity=True)
+    # The distance to the box centre of points uniform in [0, 1]^2, (|u - 0.5| + |v - 0.5|) / sqrt(2): each term
+    # is uniform on [0, 0.5] (mean 1/4, variance 1/48), so the mean is 0.5 / sqrt(2) and the std 1 / sqrt(48).
+    assert combined.diversity_mean == pytest.approx(0.5 / math.sqrt(2), abs=0.01)
+    assert combined.diversity_std == pytest.approx(1 / math.sqrt(48), abs=0.005)
+    f = np.array([[25.0, 0.0, 0.4, 50.0, 50.0, 0.0]])
+    r_d = (0.5 / math.sqrt(2) - combined.diversity_mean) / combined.diversity_std
+    assert combined(step_batch(f, np.array([0])))[0] == pytest.approx(0.4 * model.step_reward(f)[0] + 0.6 * r_d)
+    # R_D's spread over the box is R_H's after standardising: both 1.
+    box = np.random.default_rng(0).uniform(size=(4096, 2))
+    features = np.tile(archive, (4096, 1))
+    features[:, :2] = [25.0, -10.0] + box * [40.0, 20.0]
+    assert model.step_reward(features).std() == pytest.approx(1.0, abs=0.05)
 
 
 def test_sampler_frequencies_match_the_softmax():

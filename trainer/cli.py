@@ -22,6 +22,11 @@ def _experiment_args(p: argparse.ArgumentParser, many: bool) -> None:
     p.add_argument("--alpha", type=float, default=1e-3, help="query-sampling temperature (default 1e-3)")
     p.add_argument("--beta", type=float, default=0.6, help="weight of R_D in the policy reward (default 0.6)")
     p.add_argument(
+        "--standardise-diversity",
+        action="store_true",
+        help="standardise R_D over the feature box like R_H, so that beta weighs terms of one spread",
+    )
+    p.add_argument(
         "--init-spread",
         type=float,
         default=0.0,
@@ -81,6 +86,7 @@ def _config(args: argparse.Namespace, **fields: object):
         queries_per_iteration=args.queries_per_iteration,
         alpha=args.alpha,
         beta=args.beta,
+        standardise_diversity=args.standardise_diversity,
         init_spread=args.init_spread,
         ppo_iterations=args.ppo_iterations,
         **fields,

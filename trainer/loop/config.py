@@ -44,6 +44,9 @@ class ExperimentConfig:
     rd_partners: int = 24
     """R_D averages D over at most this many archived policies (a seeded subset per iteration): D runs for
     every environment and step against each of them, about 0.1 ms per partner and step on 2 cores."""
+    standardise_diversity: bool = False
+    """Standardise R_D over the feature box like R_H, so that beta weighs terms of the same spread (the paper's
+    R_D is D's probability, in [0, 1])."""
     init_spread: float = 0.0
     """Each from-scratch policy starts at a command drawn uniformly in +-init_spread (action units) on the task's
     features instead of at the controller's neutral gait (0: always neutral; the baseline draws once)."""
@@ -55,7 +58,7 @@ class ExperimentConfig:
 
     RESUMABLE = ("max_queries", "stop_at_convergence", "nthread", "poll_interval")
     """Fields a resumed run may change."""
-    ADDED_LATER: ClassVar[dict[str, object]] = {"init_spread": 0.0}
+    ADDED_LATER: ClassVar[dict[str, object]] = {"init_spread": 0.0, "standardise_diversity": False}
     """Fields newer than some stored runs, with the value those runs had."""
 
     def validated(self) -> ExperimentConfig:
@@ -86,7 +89,7 @@ class ExperimentConfig:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
-VARIANT_FIELDS = ("alpha", "beta", "init_spread", "ppo_iterations")
+VARIANT_FIELDS = ("alpha", "beta", "standardise_diversity", "init_spread", "ppo_iterations")
 """Hyper-parameters that make a run a variant of its method when they differ from the defaults."""
 
 

@@ -221,7 +221,10 @@ class Experiment:
                 diversity, kind = DistanceReward(self.task, self.archive.policy_features()), "distance (fallback)"
         elif self.method.diversity == "distance":
             diversity, kind = DistanceReward(self.task, self.archive.policy_features()), "distance"
-        return CombinedReward(reward_model, diversity, self.cfg.beta, self.cfg.reward_scale), kind
+        reward = CombinedReward(
+            reward_model, diversity, self.cfg.beta, self.cfg.reward_scale, self.cfg.standardise_diversity
+        )
+        return reward, kind
 
     def _learn_policy(self, i: int, reward_fn, reward_model: PreferenceRewardModel) -> tuple[Policy, dict]:
         def on_step(j: int, total: int, _stats: dict | None = None) -> None:

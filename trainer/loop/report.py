@@ -26,7 +26,13 @@ PHASES = ("policy_learning_s", "query_collection_s", "reward_update_s")
 LINE_STYLES = ("-", "--", ":", "-.")
 
 
-VARIANT_NAMES = {"alpha": "α={}", "beta": "β={}", "init_spread": "start ±{}", "ppo_iterations": "J={}"}
+VARIANT_NAMES = {
+    "alpha": "α={}",
+    "beta": "β={}",
+    "standardise_diversity": "R_D standardised",
+    "init_spread": "start ±{}",
+    "ppo_iterations": "J={}",
+}
 """How a figure's legend names the hyper-parameters of a variant (``trainer.loop.config.VARIANT_FIELDS``)."""
 
 

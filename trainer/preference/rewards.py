@@ -15,6 +15,9 @@ from trainer.preference.features import task_inputs
 from trainer.preference.reward_model import PreferenceRewardModel
 from trainer.sim.env import StepBatch
 
+BOX_POINTS = 4096
+"""Uniform samples of the normalised feature box that R_D's spread is measured on (as R_H's)."""
+
 
 class _RunningMean:
     """Per-environment mean over the valid steps of the running episode."""
@@ -52,6 +55,12 @@ class DiscriminabilityReward:
         p = self.d.prob_from_embeddings(h[:, None], self.archive, self.mc_samples).mean(axis=1)
         return np.where(seen.numpy(), p, 0.0)
 
+    def on_box(self, inputs: torch.Tensor) -> np.ndarray:
+        """R_D of trajectories that hold each row of normalised task features (n, k) constant."""
+        with torch.no_grad():
+            h = self.d.net.embed(inputs)
+        return self.d.prob_from_embeddings(h[:, None], self.archive, self.mc_samples).mean(axis=1)
+
 
 class DistanceReward:
     """Ours-DM's R_D': the mean feature distance (d_pref's scaled L1) of the running episode to each archived
@@ -68,15 +77,24 @@ class DistanceReward:
     def __call__(self, batch: StepBatch) -> np.ndarray:
         inputs, valid = task_inputs(batch.features, self.task)
         f, seen = self._mean.update(inputs, valid, batch.episode_step == 0)
-        dist = (f[:, None] - self.archive[None]).abs().sum(-1) / np.sqrt(len(self.task.indices))
-        return np.where(seen.numpy(), dist.mean(1).numpy(), 0.0)
+        return np.where(seen.numpy(), self._distance(f), 0.0)
+
+    def _distance(self, f: torch.Tensor) -> np.ndarray:
+        return ((f[:, None] - self.archive[None]).abs().sum(-1) / np.sqrt(len(self.task.indices))).mean(1).numpy()
+
+    def on_box(self, inputs: torch.Tensor) -> np.ndarray:
+        """R_D' of trajectories that hold each row of normalised task features (n, k) constant."""
+        return self._distance(inputs)
 
 
 class CombinedReward:
-    """r = scale * ((1 - beta) R_H + beta R_D), R_H standardised over the feature box, R_D in [0, 1].
+    """r = scale * ((1 - beta) R_H + beta R_D), R_H standardised over the feature box, R_D in [0, 1] or, with
+    ``standardise_diversity``, standardised over the box like R_H.
 
     ``scale`` brings r to the size of the stand-in reward -d_pref that the PPO presets were tuned on (its spread
-    over the Posture box is about 0.14), so the Lagrange multipliers keep their meaning.
+    over the Posture box is about 0.14), so the Lagrange multipliers keep their meaning. Left in [0, 1], R_D
+    varies several times less over the box than the standardised R_H (spreads 1 and ~0.3 in a Posture run), so
+    beta = 0.6 weighs it far less than 60 %; standardising both makes beta the share it says.
     """
 
     def __init__(
@@ -85,14 +103,22 @@ class CombinedReward:
         diversity: DiscriminabilityReward | DistanceReward | None,
         beta: float,
         scale: float = 0.15,
+        standardise_diversity: bool = False,
     ) -> None:
         self.reward_model = reward_model
         self.diversity = diversity
         self.beta = beta if diversity is not None else 0.0
         self.scale = scale
+        self.diversity_mean, self.diversity_std = 0.0, 1.0
+        if diversity is not None and standardise_diversity:
+            generator = torch.Generator().manual_seed(0)
+            box = torch.rand(BOX_POINTS, len(reward_model.task.indices), generator=generator)
+            values = diversity.on_box(box)
+            self.diversity_mean, self.diversity_std = float(values.mean()), max(float(values.std()), 1e-6)
 
     def __call__(self, batch: StepBatch) -> np.ndarray:
         r = (1.0 - self.beta) * self.reward_model.step_reward(batch.features)
         if self.diversity is not None and self.beta > 0:
-            r = r + self.beta * self.diversity(batch)
+            r_d = (self.diversity(batch) - self.diversity_mean) / self.diversity_std
+            r = r + self.beta * r_d
         return self.scale * r
