@@ -128,6 +128,18 @@ def test_init_spread_starts_each_policy_somewhere_else(tmp_path):
     assert len(heights) == 3 and max(heights) - min(heights) > 3.0
 
 
+@pytest.mark.parametrize("standardise", [False, True])
+def test_the_run_standardises_r_d_when_asked(standardise, tmp_path):
+    exp = Experiment(tiny("dapper-dm", standardise_diversity=standardise), tmp_path)
+    exp._seed_archive()
+    reward, kind = exp._reward(1, *exp.reward_models(0)[:2])
+    assert kind == "distance"
+    if standardise:  # distances to 6 seeds spread over the box: a mean and spread well inside (0, 1)
+        assert 0.05 < reward.diversity_mean < 0.6 and 0.01 < reward.diversity_std < 0.3
+    else:
+        assert (reward.diversity_mean, reward.diversity_std) == (0.0, 1.0)
+
+
 def test_variants_are_named_apart_from_their_method(tmp_path):
     specs = sweep_specs(ExperimentConfig(beta=0.9), ["dapper"], [0.3], [1], tmp_path)
     assert Path(specs[0].out).name == "dapper_medium_s1_beta0.9"
