@@ -99,6 +99,25 @@ def test_interrupted_run_resumes_as_if_uninterrupted(tmp_path):
     assert resumed["queries"] == whole["queries"] == 15
 
 
+def test_a_stored_run_opened_read_only_refits_the_same_r_h_and_writes_nothing(tmp_path):
+    cfg = tiny("dapper", max_queries=10, threshold=0.0)  # threshold 0: every label decided, R_H is trained
+    live = Experiment(cfg, tmp_path)
+    live.run()
+    model, _, _ = live.reward_models(2)
+    before = {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()}
+    with (tmp_path / "queries.jsonl").open("a") as fh:  # an interrupted iteration's line stays where it is
+        fh.write('{"iteration": 3, "y"')
+    stored = Experiment(cfg, tmp_path, read_only=True)
+    again, fit = stored.reward_model(2)
+    assert fit["pairs"] == 10
+    points = np.random.default_rng(0).uniform([25, -10, 0.2, 0, 0, 0], [65, 10, 0.8, 100, 100, 100], (50, 6))
+    assert np.array_equal(again.step_reward(points), model.step_reward(points))
+    after = {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()}
+    assert after.keys() == before.keys()
+    assert all(after[p] == before[p] for p in before if p.name != "queries.jsonl")
+    assert after[tmp_path / "queries.jsonl"].endswith(b'{"iteration": 3, "y"')
+
+
 def test_rerunning_a_finished_run_does_nothing(tmp_path):
     first = run_experiment(tiny("baseline", max_queries=10), tmp_path)
     again = run_experiment(tiny("baseline", max_queries=10), tmp_path)

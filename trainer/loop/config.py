@@ -9,6 +9,8 @@ from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import ClassVar
 
+import numpy as np
+
 from trainer.annotators import ANNOTATOR_KINDS, Query, parse_threshold
 from trainer.features.extractor import d_pref, policy_features
 from trainer.features.tasks import Task, get_task, named
@@ -127,6 +129,28 @@ def query_row(query: Query, y: float, task: Task) -> dict:
         "d_pref_x": float(d_pref(fx, task)),
         "d_pref_i": float(d_pref(fi, task)),
         "y": y,
+    }
+
+
+def run_summary(cfg: ExperimentConfig, iterations: list[dict], queries: list[dict], wall_s: float) -> dict:
+    """``summary.json``: whether and when a learned policy met the convergence criterion, and the run's totals."""
+    d = [it["d_pref"] for it in iterations]
+    converged = [it for it in iterations if it["d_pref"] < cfg.convergence]
+    labels = [q["y"] for q in queries]
+    return {
+        "method": cfg.method,
+        "task": cfg.task,
+        "threshold": cfg.threshold,
+        "seed": cfg.seed,
+        "iterations": len(iterations),
+        "queries": len(queries),
+        "converged": bool(converged),
+        "convergence_queries": converged[0]["queries_before"] if converged else None,
+        "convergence_iteration": converged[0]["iteration"] if converged else None,
+        "min_d_pref": min(d) if d else None,
+        "final_d_pref": d[-1] if d else None,
+        "discriminable_rate": float(np.mean([y != 0.5 for y in labels])) if labels else None,
+        "wall_s": wall_s,
     }
 
 

@@ -27,7 +27,14 @@ import torch
 from trainer.annotators import Annotator, Query, make_annotator
 from trainer.features.extractor import d_pref
 from trainer.features.tasks import Task, get_task, named
-from trainer.loop.config import ExperimentConfig, append_jsonl, json_safe, query_row, read_jsonl
+from trainer.loop.config import (
+    ExperimentConfig,
+    append_jsonl,
+    json_safe,
+    query_row,
+    read_jsonl,
+    run_summary,
+)
 from trainer.loop.methods import Method, get_method
 from trainer.preference.archive import (
     ArchiveEntry,
@@ -61,17 +68,20 @@ class Experiment:
         out: Path | str,
         annotator: Annotator | None = None,
         progress: ProgressFn | None = None,
+        read_only: bool = False,
     ) -> None:
+        """``read_only`` opens a stored run to look at it (``reward_models`` for a report) and writes nothing."""
         self.cfg = cfg.validated()
         self.out = Path(out)
-        self.out.mkdir(parents=True, exist_ok=True)
-        self._check_config()
+        if not read_only:
+            self.out.mkdir(parents=True, exist_ok=True)
+            self._check_config()
         self.task: Task = get_task(self.cfg.task)
         self.method: Method = get_method(self.cfg.method)
         self.ppo: LagrangianPPOConfig = get_preset(
             self.cfg.preset, num_iterations=self.cfg.ppo_iterations, nthread=self.cfg.nthread
         )
-        if annotator is None and self.cfg.annotator != "human":
+        if annotator is None and self.cfg.annotator != "human" and not read_only:
             annotator = make_annotator(self.cfg.annotator, self.task, self.cfg.threshold, seed=self._seed("annotator"))
         self.annotator = annotator
         """None for a human experiment until the platform's worker gives it its database annotator."""
@@ -81,11 +91,12 @@ class Experiment:
         self.iterations = read_jsonl(self.out / "iterations.jsonl")
         done = self.iterations[-1]["iteration"] if self.iterations else 0
         self.queries = [q for q in read_jsonl(self.out / "queries.jsonl") if q["iteration"] <= done]
-        # Rewrite both logs without anything an interrupted iteration left behind.
-        for name, rows in (("iterations.jsonl", self.iterations), ("queries.jsonl", self.queries)):
-            path = self.out / name
-            path.write_text("".join(json.dumps(r) + "\n" for r in rows))
-        self.archive.remove_after(done)
+        if not read_only:
+            # Rewrite both logs without anything an interrupted iteration left behind.
+            for name, rows in (("iterations.jsonl", self.iterations), ("queries.jsonl", self.queries)):
+                path = self.out / name
+                path.write_text("".join(json.dumps(r) + "\n" for r in rows))
+            self.archive.remove_after(done)
         self._models: tuple[int, PreferenceRewardModel, Discriminator, dict] | None = None
 
     # -- bookkeeping -------------------------------------------------------------------------------------------
@@ -112,26 +123,6 @@ class Experiment:
     def total_queries(self) -> int:
         return len(self.queries)
 
-    def _summary(self, wall_s: float) -> dict:
-        d = [it["d_pref"] for it in self.iterations]
-        converged = [it for it in self.iterations if it["d_pref"] < self.cfg.convergence]
-        labels = [q["y"] for q in self.queries]
-        return {
-            "method": self.cfg.method,
-            "task": self.cfg.task,
-            "threshold": self.cfg.threshold,
-            "seed": self.cfg.seed,
-            "iterations": len(self.iterations),
-            "queries": self.total_queries,
-            "converged": bool(converged),
-            "convergence_queries": converged[0]["queries_before"] if converged else None,
-            "convergence_iteration": converged[0]["iteration"] if converged else None,
-            "min_d_pref": min(d) if d else None,
-            "final_d_pref": d[-1] if d else None,
-            "discriminable_rate": float(np.mean([y != 0.5 for y in labels])) if labels else None,
-            "wall_s": wall_s,
-        }
-
     def finished(self) -> bool:
         if self.total_queries >= self.cfg.max_queries:
             return True
@@ -151,7 +142,7 @@ class Experiment:
             self._seed_archive()
         while not self.finished():
             self.run_iteration(len(self.iterations) + 1)
-        summary = self._summary(self._wall())
+        summary = run_summary(self.cfg, self.iterations, self.queries, self._wall())
         write_json_atomic(self.out / "summary.json", summary)
         return summary
 
@@ -189,21 +180,29 @@ class Experiment:
             fi.append(bank[b])
         return PreferencePairs(np.concatenate(fx), np.concatenate(fi), np.full(sum(len(f) for f in fx), np.nan))
 
+    def reward_model(self, upto: int) -> tuple[PreferenceRewardModel, dict]:
+        """R_H fitted on the labels of iterations 1..upto, and its fit statistics (none before any label).
+
+        The same initial weights at every update: before any decided label R_H stays one fixed random function,
+        rather than a new one each iteration that a continued policy (baseline) would chase.
+        """
+        reward_model = PreferenceRewardModel(self.task, self._seed("reward-model"))
+        pairs = self._labelled_pairs(upto)
+        if not len(pairs.y):
+            return reward_model, {}
+        unlabelled = self._unlabelled_pairs(upto) if self.method.pseudo_labels else None
+        return reward_model, reward_model.fit(pairs, unlabelled, crop=self.method.crop)
+
     def reward_models(self, upto: int) -> tuple[PreferenceRewardModel, Discriminator, dict]:
         """R_H and D fitted on the labels of iterations 1..upto, from the run's initial weights."""
         if self._models is not None and self._models[0] == upto:
             return self._models[1:]
-        # The same initial weights at every update: before any decided label R_H stays one fixed random
-        # function, rather than a new one each iteration that a continued policy (baseline) would chase.
-        reward_model = PreferenceRewardModel(self.task, self._seed("reward-model"))
+        reward_model, fit = self.reward_model(upto)
         discriminator = Discriminator(self.task, self._seed("discriminator"))
-        pairs = self._labelled_pairs(upto)
-        stats: dict = {}
-        if len(pairs.y):
-            unlabelled = self._unlabelled_pairs(upto) if self.method.pseudo_labels else None
-            stats["reward_model"] = reward_model.fit(pairs, unlabelled, crop=self.method.crop)
-            if self.method.diversity == "discriminator":
-                stats["discriminator"] = discriminator.fit(pairs.features_x, pairs.features_i, pairs.y)
+        stats: dict = {"reward_model": fit} if fit else {}
+        if fit and self.method.diversity == "discriminator":
+            pairs = self._labelled_pairs(upto)
+            stats["discriminator"] = discriminator.fit(pairs.features_x, pairs.features_i, pairs.y)
         self._models = (upto, reward_model, discriminator, stats)
         return reward_model, discriminator, stats
 
@@ -377,7 +376,8 @@ class Experiment:
         append_jsonl(self.out / "queries.jsonl", rows)
         append_jsonl(self.out / "iterations.jsonl", [line])
         self.iterations.append(line)
-        write_json_atomic(self.out / "summary.json", self._summary(line["wall_s"]))
+        summary = run_summary(self.cfg, self.iterations, self.queries, line["wall_s"])
+        write_json_atomic(self.out / "summary.json", summary)
         self.progress(
             {
                 "phase": "iteration done",
