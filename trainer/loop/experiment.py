@@ -70,7 +70,7 @@ class Experiment:
         progress: ProgressFn | None = None,
         read_only: bool = False,
     ) -> None:
-        """``read_only`` opens a stored run to look at it (``reward_models`` for a report) and writes nothing."""
+        """``read_only`` opens a stored run to look at it (``reward_model`` for a report) and writes nothing."""
         self.cfg = cfg.validated()
         self.out = Path(out)
         if not read_only:
