@@ -58,6 +58,8 @@ def test_run_resume_and_report(tmp_path):
         assert (tmp_path / "report" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     table = (tmp_path / "report" / "results.md").read_text()
     assert "| dapper | medium | 1 |" in table
+    if not summary["converged"]:  # censored at the 10 queries it made, and marked so
+        assert "| 0/1 | ≥ 10 ± 0 |" in table
 
 
 def test_sweep_runs_each_combination(tmp_path):

@@ -5,7 +5,7 @@ Figures: ``ex1a.png`` (discrimination rate, queries to converge, minimum d_pref 
 against the threshold), ``calculation_time.png`` (seconds per iteration by phase, and to convergence),
 ``d_pref_curve.png`` (minimum d_pref against queries), ``reward_landscape.png`` (R_H as each run last fitted
 it, with its policies and its peak) and ``results.md``. A run that did not converge counts
-with its query budget, as the paper clips at 2,000 queries.
+with the queries it made (the paper clips at its 2,000-query budget); the table marks such a mean "≥".
 """
 
 from __future__ import annotations
@@ -66,9 +66,10 @@ class Run:
 
     @property
     def convergence_queries(self) -> float:
-        """Queries before the first policy under the criterion; the budget when none got there."""
+        """Queries before the first policy under the criterion; the queries made when none got there (the
+        budget if the run used it all, fewer if it was stopped early)."""
         q = self.summary.get("convergence_queries")
-        return float(q) if q is not None else float(self.config["max_queries"])
+        return float(q) if q is not None else float(self.iterations[-1]["queries"])
 
 
 def load_runs(paths: list[Path]) -> list[Run]:
@@ -125,10 +126,10 @@ def table(runs: list[Run]) -> str:
         m_mean, m_std = _stats([min(it["d_pref"] for it in r.iterations) for r in group])
         per_it = _stats([np.mean([sum(it[p] for p in PHASES) for it in r.iterations]) for r in group])[0]
         iters = _stats([len(r.iterations) for r in group])[0]
-        budget = max(r.config["max_queries"] for r in group)
+        censored = "≥ " if len(conv) < len(group) else ""
         lines.append(
             f"| {method} | {threshold_label(threshold)} | {len(group)} | {len(conv)}/{len(group)} "
-            f"| {q_mean:.0f} ± {q_std:.0f} (budget {budget}) | {d_mean:.2f} ± {d_std:.2f} "
+            f"| {censored}{q_mean:.0f} ± {q_std:.0f} | {d_mean:.2f} ± {d_std:.2f} "
             f"| {m_mean:.3f} ± {m_std:.3f} | {iters:.1f} | {per_it:.0f} |"
         )
     return "\n".join(lines) + "\n"
@@ -222,7 +223,7 @@ def figure_threshold(runs: list[Run], path: Path) -> None:
     for method, by_threshold in _by_method(runs).items():
         _errorbar(ax, method, by_threshold, lambda r: r.convergence_queries)
     ax.set_xlabel("discriminability threshold (d_disc)")
-    ax.set_ylabel("queries to converge (clipped at the budget)")
+    ax.set_ylabel("queries to converge (or made, if not converged)")
     ax.legend(fontsize=8)
     fig.set_layout_engine("tight")
     fig.savefig(path, dpi=120)
@@ -277,7 +278,7 @@ def figure_d_pref_curve(runs: list[Run], path: Path) -> None:
     fig.savefig(path, dpi=120)
 
 
-LANDSCAPE_PANELS = 12
+LANDSCAPE_PANELS = 16
 LANDSCAPE_GRID = 61
 
 
