@@ -163,10 +163,11 @@ def test_variants_are_named_apart_from_their_method(tmp_path):
     specs = sweep_specs(ExperimentConfig(beta=0.9), ["dapper"], [0.3], [1], tmp_path)
     assert Path(specs[0].out).name == "dapper_medium_s1_beta0.9"
     base = {"method": "dapper", "threshold": 0.3, "task": "posture", "preset": "fast"}
-    stored_before = Run(tmp_path, base | {"beta": 0.6}, [], {})  # no init_spread: stored before it existed
-    spread = Run(tmp_path, base | {"beta": 0.6, "init_spread": 0.5}, [], {})
-    assert (stored_before.label, spread.label) == ("dapper", "dapper (start ±0.5)")
-    assert colour(stored_before.label) != colour(spread.label)
+    stored_before = Run(tmp_path, base | {"beta": 0.6}, [], {})  # stored before seed_design and init_spread
+    spread = Run(tmp_path, base | {"beta": 0.6, "seed_design": "stratified", "init_spread": 0.5}, [], {})
+    assert (stored_before.label, spread.label) == ("dapper (uniform seeds)", "dapper (start ±0.5)")
+    assert Run(tmp_path, base | {"seed_design": "stratified"}, [], {}).label == "dapper"
+    assert colour(spread.label) != colour("dapper")
 
 
 @pytest.mark.parametrize(
@@ -179,6 +180,7 @@ def test_variants_are_named_apart_from_their_method(tmp_path):
         ("annotator", "gpt", "simulated, noisy, overconfident"),
         ("max_queries", 0, "max_queries must be at least 1"),
         ("init_spread", 2.0, "init_spread must be in"),
+        ("seed_design", "grid", "choose one of: stratified, uniform"),
     ],
 )
 def test_bad_choices_are_named(field, value, message):

@@ -15,6 +15,7 @@ from trainer.annotators import ANNOTATOR_KINDS, Query, parse_threshold
 from trainer.features.extractor import d_pref, policy_features
 from trainer.features.tasks import Task, get_task, named
 from trainer.loop.methods import get_method
+from trainer.preference.archive import SEED_DESIGNS
 from trainer.rl.config import get_preset
 
 
@@ -46,6 +47,9 @@ class ExperimentConfig:
     rd_partners: int = 24
     """R_D averages D over at most this many archived policies (a seeded subset per iteration): D runs for
     every environment and step against each of them, about 0.1 ms per partner and step on 2 cores."""
+    seed_design: str = "stratified"
+    """How the archive's seed commands are drawn: "stratified" (a Latin hypercube on the task's features) or
+    "uniform" (independent draws, the design before 2026-12-14)."""
     standardise_diversity: bool = False
     """Standardise R_D over the feature box like R_H, so that beta weighs terms of the same spread (the paper's
     R_D is D's probability, in [0, 1])."""
@@ -60,7 +64,11 @@ class ExperimentConfig:
 
     RESUMABLE = ("max_queries", "stop_at_convergence", "nthread", "poll_interval")
     """Fields a resumed run may change."""
-    ADDED_LATER: ClassVar[dict[str, object]] = {"init_spread": 0.0, "standardise_diversity": False}
+    ADDED_LATER: ClassVar[dict[str, object]] = {
+        "seed_design": "uniform",
+        "init_spread": 0.0,
+        "standardise_diversity": False,
+    }
     """Fields newer than some stored runs, with the value those runs had."""
 
     def validated(self) -> ExperimentConfig:
@@ -76,6 +84,8 @@ class ExperimentConfig:
         for name in ("max_queries", "queries_per_iteration"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
+        if self.seed_design not in SEED_DESIGNS:
+            raise ValueError(f"unknown seed_design {self.seed_design!r}; choose one of: {', '.join(SEED_DESIGNS)}")
         if not 0.0 <= self.init_spread <= 1.0:
             raise ValueError(f"init_spread must be in [0, 1] (action units), got {self.init_spread}")
         if not 0.0 <= self.beta <= 1.0:
@@ -91,7 +101,7 @@ class ExperimentConfig:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
-VARIANT_FIELDS = ("alpha", "beta", "standardise_diversity", "init_spread", "ppo_iterations")
+VARIANT_FIELDS = ("alpha", "beta", "seed_design", "standardise_diversity", "init_spread", "ppo_iterations")
 """Hyper-parameters that make a run a variant of its method when they differ from the defaults."""
 
 

@@ -7,10 +7,10 @@ queries and its line are written only once its labels are in, each iteration dra
 interrupted anywhere and started again with the same directory continues exactly as if it had not stopped.
 
 Iteration 1 needs partners: the archive is seeded with ``seed_policies`` fixed gait commands spread over the
-controller's range on the task's features (a Latin hypercube, ``seed_commands``; no training, only their
-rollouts are stored). Without a seeded archive the simulated annotator answered "can't decide" to everything
-and every run deadlocked (research/dapper_cartoon.md); a seeded archive also lets iteration 1 ask N distinct
-pairs.
+controller's range on the task's features (a Latin hypercube, ``seed_commands``, unless ``seed_design`` says
+"uniform"; no training, only their rollouts are stored). Without a seeded archive the simulated annotator
+answered "can't decide" to everything and every run deadlocked (research/dapper_cartoon.md); a seeded archive
+also lets iteration 1 ask N distinct pairs.
 """
 
 from __future__ import annotations
@@ -27,16 +27,10 @@ import torch
 from trainer.annotators import Annotator, Query, make_annotator
 from trainer.features.extractor import d_pref
 from trainer.features.tasks import Task, get_task, named
-from trainer.loop.config import (
-    ExperimentConfig,
-    append_jsonl,
-    json_safe,
-    query_row,
-    read_jsonl,
-    run_summary,
-)
+from trainer.loop.config import ExperimentConfig, append_jsonl, json_safe, query_row, read_jsonl, run_summary
 from trainer.loop.methods import Method, get_method
 from trainer.preference.archive import (
+    SEED_COMMAND_RANGE,
     ArchiveEntry,
     PolicyArchive,
     random_command,
@@ -150,7 +144,12 @@ class Experiment:
         seeds = self.archive.ids("seed")
         if len(seeds) >= self.cfg.seed_policies:
             return
-        commands = seed_commands(self.task, self.cfg.seed_policies, np.random.default_rng(self._seed("seed-design")))
+        n = self.cfg.seed_policies
+        if self.cfg.seed_design == "uniform":  # independent draws, as runs made before the Latin hypercube had
+            rngs = [np.random.default_rng(self._seed("seed-policy", k)) for k in range(n)]
+            commands = np.stack([random_command(self.task, rng, SEED_COMMAND_RANGE) for rng in rngs])
+        else:
+            commands = seed_commands(self.task, n, np.random.default_rng(self._seed("seed-design")))
         for k in range(len(seeds), self.cfg.seed_policies):
             self.progress({"phase": "seeding archive", "iteration": 0, "step": k, "steps": self.cfg.seed_policies})
             policy = seed_policy(commands[k])

@@ -32,6 +32,7 @@ LINE_STYLES = ("-", "--", ":", "-.")
 VARIANT_NAMES = {
     "alpha": "α={}",
     "beta": "β={}",
+    "seed_design": "{} seeds",
     "standardise_diversity": "R_D standardised",
     "init_spread": "start ±{}",
     "ppo_iterations": "J={}",

@@ -35,6 +35,7 @@ class ArchiveEntry:
 
 FEATURE_ACTION = {n: k for k, n in enumerate(FEATURE_NAMES)}
 """Gait action dimension that commands each feature (height, incline, cycle, then the three phase offsets)."""
+SEED_DESIGNS = ("stratified", "uniform")
 SEED_COMMAND_RANGE = 0.8
 """Seed policies' commands are uniform in +-0.8 of the action range: the extremes trip the controller."""
 
