@@ -323,7 +323,8 @@ def figure_reward_landscape(runs: list[Run], path: Path) -> None:
         ax.scatter([peak[FEATURE_INDEX[a]]], [peak[FEATURE_INDEX[b]]], marker="^", s=60, color="cyan", label="R_H peak")
         ax.scatter([task.targets[a]], [task.targets[b]], marker="+", s=90, color="red", label="f*")
         ax.set_title(
-            f"{run.label} s{run.config['seed']}: {fit.get('pairs', 0)} decided labels\n"
+            f"{run.label}, {threshold_label(run.config['threshold'])} s{run.config['seed']}: "
+            f"{fit.get('pairs', 0)} decided labels\n"
             f"R_H peak at d_pref {d_pref(peak, task):.2f}",
             fontsize=9,
         )
