@@ -71,6 +71,13 @@ class ExperimentConfig:
     }
     """Fields newer than some stored runs, with the value those runs had."""
 
+    @classmethod
+    def from_stored(cls, stored: dict) -> ExperimentConfig:
+        """The config of a stored run (``config.json``): fields newer than the run take their ``ADDED_LATER``
+        value, fields it has that no longer exist are dropped."""
+        known = {f.name for f in fields(cls)}
+        return cls(**(cls.ADDED_LATER | {k: v for k, v in stored.items() if k in known}))
+
     def validated(self) -> ExperimentConfig:
         """Check every choice (a ValueError naming the bad field and the choices) and resolve defaults."""
         get_method(self.method)
@@ -107,8 +114,8 @@ VARIANT_FIELDS = ("alpha", "beta", "seed_design", "standardise_diversity", "init
 
 def variant(config: dict) -> dict[str, object]:
     """The ``VARIANT_FIELDS`` of a run's config (a stored run's included) that differ from the defaults."""
-    config = ExperimentConfig.ADDED_LATER | config
-    return {k: config[k] for k in VARIANT_FIELDS if k in config and config[k] != getattr(ExperimentConfig, k)}
+    cfg = ExperimentConfig.from_stored(config)
+    return {k: getattr(cfg, k) for k in VARIANT_FIELDS if getattr(cfg, k) != getattr(ExperimentConfig, k)}
 
 
 def json_safe(value):

@@ -98,7 +98,7 @@ class Experiment:
         path = self.out / "config.json"
         mine = self.cfg.to_dict()
         if path.exists():
-            theirs = ExperimentConfig.ADDED_LATER | json.loads(path.read_text())
+            theirs = ExperimentConfig.from_stored(json.loads(path.read_text())).to_dict()
             diff = [k for k in mine if k not in ExperimentConfig.RESUMABLE and theirs.get(k) != mine[k]]
             if diff:
                 detail = ", ".join(f"{k}: {theirs.get(k)!r} there, {mine[k]!r} here" for k in diff)

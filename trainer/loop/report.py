@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import json
 from collections import defaultdict
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -42,10 +42,10 @@ VARIANT_NAMES = {
 
 def colour(label: str) -> str:
     """One colour per method in every figure, another for its variants."""
-    method, _, variant = label.partition(" ")
+    method, _, suffix = label.partition(" ")
     if method not in METHODS:
         return "grey"
-    return f"C{(list(METHODS).index(method) + (len(METHODS) if variant else 0)) % 10}"
+    return f"C{(list(METHODS).index(method) + (len(METHODS) if suffix else 0)) % 10}"
 
 
 @dataclass
@@ -292,10 +292,8 @@ def figure_reward_landscape(runs: list[Run], path: Path) -> None:
     rows = -(-len(shown) // cols)
     fig = Figure(figsize=(4.2 * cols + 1, 3.8 * rows), layout="constrained")
     axes = fig.subplots(rows, cols, squeeze=False)
-    known = {f.name for f in fields(ExperimentConfig)}
     for ax, run in zip(axes.flat, shown, strict=False):
-        stored = ExperimentConfig.ADDED_LATER | {k: v for k, v in run.config.items() if k in known}
-        exp = Experiment(ExperimentConfig(**stored), run.path, read_only=True)
+        exp = Experiment(ExperimentConfig.from_stored(run.config), run.path, read_only=True)
         reward_model, fit = exp.reward_model(run.iterations[-1]["iteration"])
         task = exp.task
         a, b = (task.feature_names * 2)[:2]
