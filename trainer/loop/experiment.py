@@ -185,8 +185,10 @@ class Experiment:
         The same initial weights at every update: before any decided label R_H stays one fixed random function,
         rather than a new one each iteration that a continued policy (baseline) would chase.
         """
+        return self._fit_reward_model(self._labelled_pairs(upto), upto)
+
+    def _fit_reward_model(self, pairs: PreferencePairs, upto: int) -> tuple[PreferenceRewardModel, dict]:
         reward_model = PreferenceRewardModel(self.task, self._seed("reward-model"))
-        pairs = self._labelled_pairs(upto)
         if not len(pairs.y):
             return reward_model, {}
         unlabelled = self._unlabelled_pairs(upto) if self.method.pseudo_labels else None
@@ -196,11 +198,11 @@ class Experiment:
         """R_H and D fitted on the labels of iterations 1..upto, from the run's initial weights."""
         if self._models is not None and self._models[0] == upto:
             return self._models[1:]
-        reward_model, fit = self.reward_model(upto)
+        pairs = self._labelled_pairs(upto)
+        reward_model, fit = self._fit_reward_model(pairs, upto)
         discriminator = Discriminator(self.task, self._seed("discriminator"))
         stats: dict = {"reward_model": fit} if fit else {}
         if fit and self.method.diversity == "discriminator":
-            pairs = self._labelled_pairs(upto)
             stats["discriminator"] = discriminator.fit(pairs.features_x, pairs.features_i, pairs.y)
         self._models = (upto, reward_model, discriminator, stats)
         return reward_model, discriminator, stats
