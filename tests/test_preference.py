@@ -228,7 +228,7 @@ def test_sampler_never_repeats_a_pair():
 
 def test_seed_commands_cover_every_stratum_of_each_task_feature():
     task = get_task("normal")
-    commands = seed_commands(task, 10, np.random.default_rng(0))
+    commands = seed_commands(task, 10, "stratified", lambda *_: 0)
     dims = [FEATURE_ACTION[n] for n in task.feature_names]
     assert commands.shape == (10, N_GAIT_ACTIONS)
     others = np.delete(commands, dims, axis=1)

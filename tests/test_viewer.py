@@ -47,7 +47,7 @@ def viewer_data(tmp_path_factory, tiny_cfg):
         experiment_id = exp.id
     policies = settings.media / "experiments" / str(experiment_id) / "run" / "policies"
     archive = PolicyArchive(policies)
-    policy = seed_policy(seed_commands(get_task("posture"), 1, np.random.default_rng(0))[0])
+    policy = seed_policy(seed_commands(get_task("posture"), 1, "stratified", lambda *_: 0)[0])
     rollout = generate_trajectories(policy, tiny_cfg, 2, seed=0)
     entry = ArchiveEntry("seed-00", "seed", 0, {"body_height": 0.48}, d_pref=0.2)
     archive.add(entry, policy, rollout)

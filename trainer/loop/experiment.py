@@ -30,7 +30,6 @@ from trainer.features.tasks import Task, get_task, named
 from trainer.loop.config import ExperimentConfig, append_jsonl, json_safe, query_row, read_jsonl, run_summary
 from trainer.loop.methods import Method, get_method
 from trainer.preference.archive import (
-    SEED_COMMAND_RANGE,
     ArchiveEntry,
     PolicyArchive,
     random_command,
@@ -144,12 +143,7 @@ class Experiment:
         seeds = self.archive.ids("seed")
         if len(seeds) >= self.cfg.seed_policies:
             return
-        n = self.cfg.seed_policies
-        if self.cfg.seed_design == "uniform":  # independent draws, as runs made before the Latin hypercube had
-            rngs = [np.random.default_rng(self._seed("seed-policy", k)) for k in range(n)]
-            commands = np.stack([random_command(self.task, rng, SEED_COMMAND_RANGE) for rng in rngs])
-        else:
-            commands = seed_commands(self.task, n, np.random.default_rng(self._seed("seed-design")))
+        commands = seed_commands(self.task, self.cfg.seed_policies, self.cfg.seed_design, self._seed)
         for k in range(len(seeds), self.cfg.seed_policies):
             self.progress({"phase": "seeding archive", "iteration": 0, "step": k, "steps": self.cfg.seed_policies})
             policy = seed_policy(commands[k])

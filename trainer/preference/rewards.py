@@ -52,14 +52,15 @@ class DiscriminabilityReward:
         inputs, valid = task_inputs(batch.features, self.d.task)
         with torch.no_grad():
             h, seen = self._mean.update(self.d.net.embed(inputs), valid, batch.episode_step == 0)
-        p = self.d.prob_from_embeddings(h[:, None], self.archive, self.mc_samples).mean(axis=1)
-        return np.where(seen.numpy(), p, 0.0)
+        return np.where(seen.numpy(), self._against_archive(h), 0.0)
+
+    def _against_archive(self, h: torch.Tensor) -> np.ndarray:
+        return self.d.prob_from_embeddings(h[:, None], self.archive, self.mc_samples).mean(axis=1)
 
     def on_box(self, inputs: torch.Tensor) -> np.ndarray:
         """R_D of trajectories that hold each row of normalised task features (n, k) constant."""
         with torch.no_grad():
-            h = self.d.net.embed(inputs)
-        return self.d.prob_from_embeddings(h[:, None], self.archive, self.mc_samples).mean(axis=1)
+            return self._against_archive(self.d.net.embed(inputs))
 
 
 class DistanceReward:
