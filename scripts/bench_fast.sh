@@ -5,7 +5,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 out=${1:-docs/benchmarks}
 mkdir -p "$out"
-for run in posture:0 posture:1 trot_only:0 normal:0 crawl:0; do
+for run in posture:0 posture:1 posture:2 trot_only:0 normal:0 crawl:0; do
   task=${run%%:*}; seed=${run##*:}
   file="$out/fast_${task}_seed${seed}.json"
   [ -s "$file" ] && continue

@@ -56,3 +56,16 @@ def test_episodes_start_walking_at_the_origin_facing_forward():
         assert np.abs(yaw).max() < 1e-9
         assert (qvel[:, 0] > 0.5).all()
         assert len({tuple(np.round(p, 3)) for p in env.controller.phase}) > 1  # clocks differ between robots
+
+
+def _lateral_speed_sd(overrides: dict[str, float], n: int = 32, steps: int = 128) -> float:
+    with QuadrupedEnv(n, episode_length=steps, seed=1, gait_overrides=overrides) as env:
+        a = np.zeros((n, N_GAIT_ACTIONS))
+        a[:, 2] = 0.25  # a 0.5 s cycle, the trot tasks' target
+        vy = [env.step(a).velocity[:, 1] for _ in range(steps)]
+    return float(np.std(vy))
+
+
+def test_pendulum_compensation_removes_the_long_cycle_sway():
+    # scripts/controller_envelope.py: 12.4 -> 0.5 steps per episode outside the 0.2 m/s lateral margin.
+    assert _lateral_speed_sd({"pendulum_compensation": 0.5}) < 0.8 * _lateral_speed_sd({})

@@ -81,6 +81,7 @@ class QuadrupedEnv:
         contact_threshold: float = 5.0,
         warmup_steps: int = 150,
         model_path: Path | str = MODEL_PATH,
+        gait_overrides: dict[str, float] | None = None,
     ) -> None:
         if action_space not in ACTION_SPACES:
             raise ValueError(f"unknown action space {action_space!r}; choose one of: {', '.join(ACTION_SPACES)}")
@@ -112,6 +113,7 @@ class QuadrupedEnv:
             mass=float(self.model.body_subtreemass[self.model.body("trunk").id]),
             gravity=float(-self.model.opt.gravity[2]),
             kp=float(self.model.actuator_gainprm[0, 0]),
+            **(gait_overrides or {}),
         )
         self.controller = GaitController(num_envs, gait_config)
         self.extractor = FeatureExtractor(num_envs, self.dt)

@@ -13,7 +13,8 @@ per-foot residuals; this controller turns those into joint position targets ever
 * stance feet sweep back at a speed that a PI loop on the measured forward speed sets (plus the turning term of
   a heading loop with integral action), swing feet land at a Raibert point with a low 8 cm lift;
 * stance-force feed-forward (weight share, height PD, pitch PID, roll PD, and lateral foot forces for a yaw
-  moment) mapped through each leg's Jacobian to joint torques and added to the position target as tau / Kp.
+  moment; optionally a horizontal share against the stance legs' inverted-pendulum push) mapped through each
+  leg's Jacobian to joint torques and added to the position target as tau / Kp.
 
 Whether the policy's commands become the measured features is decided by the physics: the features are computed
 from contacts and trunk pose (``trainer.features``), never from this controller's clock.
@@ -100,6 +101,13 @@ class GaitControllerConfig:
     pitch_integral: float = 600.0
     """Integral gain of the incline loop [N m/(rad s)]: without it the trunk settled 1.5 deg nose-up at 1 m/s."""
     roll_pd: tuple[float, float] = (200.0, 20.0)
+    pendulum_compensation: float = 0.0
+    """Share of the inverted-pendulum force that a horizontal stance-force feed-forward cancels: a stiff stance
+    leg acts as a strut, so a foot ahead of its hip brakes the trunk and one behind it pushes, by about
+    f_z x_foot / h_hip. At 0.5 it widens the controller's envelope at a 0.5 s cycle (within budgets 0.64 / 0.48 ->
+    0.81 / 0.88 on two seeds of 64 episodes; steps outside the vy margin 12.4 -> 0.5) and at neutral (0.97 / 0.77
+    -> 0.98 / 1.00) but narrows it in a crouch (steps outside the vx margin at 30 cm 32 -> 41), and fast-preset
+    policies trained on it did not take up the longer cycle (docs/benchmarks.md): off by default."""
 
 
 N_GAIT_ACTIONS = 10 + 12
@@ -274,7 +282,8 @@ class GaitController:
         m_yaw = c.yaw_rate_gain * (yaw_rate - omega_world[:, 2])
         fy = m_yaw[:, None] * hx_c / hx_norm
         fy = np.clip(fy, -c.friction_share * fz, c.friction_share * fz)
-        f_head = np.stack([np.zeros_like(fz), fy, fz], axis=-1)
+        fx = c.pendulum_compensation * fz * foot_lev[..., 0] / hip_height
+        f_head = np.stack([fx, fy, fz], axis=-1)
         # The foot pushes the ground with -f: tau = J^T (-f) with f rotated into the trunk frame.
         f_body = -rotate_back(rot, rotate(r_yaw, f_head))
         tau = np.matmul(f_body[..., None, :], leg_jacobian(q.reshape(n, 4, 3)))[..., 0, :]
