@@ -53,7 +53,7 @@ def test_run_resume_and_report(tmp_path):
     assert again.returncode == 0 and json.loads(again.stdout)["iterations"] == summary["iterations"]
     proc = _dapper("report", str(out), "--out", str(tmp_path / "report"))
     assert proc.returncode == 0, proc.stderr
-    figures = ("ex1a", "ex1b", "threshold", "calculation_time", "d_pref_curve", "reward_landscape")
+    figures = ("ex1a", "ex1b", "ex3", "threshold", "calculation_time", "d_pref_curve", "reward_landscape")
     for name in (f"{f}.png" for f in figures):
         assert (tmp_path / "report" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     table = (tmp_path / "report" / "results.md").read_text()

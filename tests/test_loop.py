@@ -10,7 +10,7 @@ import pytest
 
 from trainer.loop import METHODS, Experiment, ExperimentConfig, read_jsonl, run_experiment
 from trainer.loop.config import json_safe
-from trainer.loop.report import Run, colour
+from trainer.loop.report import Run, colour, parameter_curves
 from trainer.loop.sweep import sweep_specs
 
 ITERATION_KEYS = {
@@ -168,6 +168,23 @@ def test_variants_are_named_apart_from_their_method(tmp_path):
     assert (stored_before.label, spread.label) == ("dapper (uniform seeds)", "dapper (start ±0.5)")
     assert Run(tmp_path, base | {"seed_design": "stratified"}, [], {}).label == "dapper"
     assert colour(spread.label) != colour("dapper")
+
+
+def test_ex3_curves_group_dapper_runs_by_one_parameter(tmp_path):
+    def run(**changes) -> Run:
+        return Run(tmp_path, ExperimentConfig(init_spread=0.5, **changes).to_dict(), [], {})
+
+    runs = [
+        run(alpha=5.0, seed=0),
+        run(alpha=5.0, seed=1),
+        run(alpha=5.0, threshold=0.2),
+        run(),
+        run(method="baseline"),
+    ]
+    curves = parameter_curves(runs, "alpha")
+    assert list(curves) == ["α=0.001 (start ±0.5)", "α=5.0 (start ±0.5)"]  # the baseline is not DAPPER
+    assert {t: len(g) for t, g in curves["α=5.0 (start ±0.5)"].items()} == {0.3: 2, 0.2: 1}
+    assert list(parameter_curves(runs, "beta")) == ["β=0.6 (start ±0.5)", "β=0.6 (α=5.0, start ±0.5)"]
 
 
 @pytest.mark.parametrize(

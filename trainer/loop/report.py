@@ -1,7 +1,8 @@
 """`dapper report DIR...`: the paper's figures and a markdown table from run directories.
 
 Figures: ``ex1a.png`` (discrimination rate, queries to converge, minimum d_pref per method and threshold),
-``ex1b.png`` (features of the learned policies per query number), ``threshold.png`` (queries to converge
+``ex1b.png`` (features of the learned policies per query number), ``ex3.png`` (DAPPER by its query-sampling
+temperature alpha and exploration weight beta), ``threshold.png`` (queries to converge
 against the threshold), ``calculation_time.png`` (seconds per iteration by phase, and to convergence),
 ``d_pref_curve.png`` (minimum d_pref against queries), ``reward_landscape.png`` (R_H as each run last fitted
 it, with its policies and its peak) and ``results.md``. A run that did not converge counts
@@ -114,6 +115,10 @@ def _discriminable(run: Run) -> float | None:
     return run.iterations[-1].get("discriminable_rate_cumulative")
 
 
+def _min_d_pref(run: Run) -> float:
+    return min(it["d_pref"] for it in run.iterations)
+
+
 def table(runs: list[Run]) -> str:
     lines = [
         "| method | threshold | runs | converged | queries to converge | discrimination rate | min d_pref "
@@ -124,7 +129,7 @@ def table(runs: list[Run]) -> str:
         conv = [r for r in group if r.summary.get("converged")]
         q_mean, q_std = _stats([r.convergence_queries for r in group])
         d_mean, d_std = _stats([_discriminable(r) for r in group])
-        m_mean, m_std = _stats([min(it["d_pref"] for it in r.iterations) for r in group])
+        m_mean, m_std = _stats([_min_d_pref(r) for r in group])
         per_it = _stats([np.mean([sum(it[p] for p in PHASES) for it in r.iterations]) for r in group])[0]
         iters = _stats([len(r.iterations) for r in group])[0]
         censored = "≥ " if len(conv) < len(group) else ""
@@ -143,7 +148,7 @@ def _by_method(runs: list[Run]) -> dict[str, dict[float, list[Run]]]:
     return out
 
 
-def _errorbar(ax, method: str, by_threshold: dict[float, list[Run]], value) -> None:
+def _errorbar(ax, method: str, by_threshold: dict[float, list[Run]], value, color: str | None = None) -> None:
     """Mean and spread over seeds of ``value(run)`` against the threshold, for one method."""
     thresholds = sorted(by_threshold)
     stats = [_stats([value(r) for r in by_threshold[t]]) for t in thresholds]
@@ -154,8 +159,14 @@ def _errorbar(ax, method: str, by_threshold: dict[float, list[Run]], value) -> N
         marker="o",
         capsize=3,
         label=method,
-        color=colour(method),
+        color=color or colour(method),
     )
+
+
+def _threshold_axis(ax, runs: list[Run]) -> None:
+    ticks = sorted({r.config["threshold"] for r in runs})
+    ax.set_xticks(ticks, [threshold_label(t) for t in ticks])
+    ax.set_xlabel("discriminability threshold (d_disc)")
 
 
 def figure_ex1a(runs: list[Run], path: Path) -> None:
@@ -164,18 +175,49 @@ def figure_ex1a(runs: list[Run], path: Path) -> None:
     panels = (
         ("discrimination rate", _discriminable),
         ("queries to converge", lambda r: r.convergence_queries),
-        ("min d_pref", lambda r: min(it["d_pref"] for it in r.iterations)),
+        ("min d_pref", _min_d_pref),
     )
     for method, by_threshold in _by_method(runs).items():
         for ax, (label, value) in zip(axes, panels, strict=True):
             _errorbar(ax, method, by_threshold, value)
             ax.set_ylabel(label)
     axes[2].axhline(0.02, color="red", linestyle="--", linewidth=1)
-    axes[2].set_xlabel("discriminability threshold (d_disc)")
-    ticks = sorted({r.config["threshold"] for r in runs})
-    axes[2].set_xticks(ticks, [threshold_label(t) for t in ticks])
+    _threshold_axis(axes[2], runs)
     axes[0].legend(fontsize=8)
     fig.suptitle("Query efficiency (mean ± std over seeds)")
+    fig.set_layout_engine("tight")
+    fig.savefig(path, dpi=120)
+
+
+def parameter_curves(runs: list[Run], field: str) -> dict[str, dict[float, list[Run]]]:
+    """DAPPER's runs by the value of one hyper-parameter (named with whatever else they vary), then by
+    threshold: the curves of the paper's ex3."""
+    curves: dict[str, dict[float, list[Run]]] = defaultdict(lambda: defaultdict(list))
+    for r in runs:
+        if r.config["method"] != "dapper":
+            continue
+        value = getattr(ExperimentConfig.from_stored(r.config), field)
+        others = [VARIANT_NAMES[k].format(v) for k, v in variant(r.config).items() if k != field]
+        name = VARIANT_NAMES[field].format(value) + (f" ({', '.join(others)})" if others else "")
+        curves[name][r.config["threshold"]].append(r)
+    return {name: dict(by_threshold) for name, by_threshold in sorted(curves.items())}
+
+
+def figure_ex3(runs: list[Run], path: Path) -> None:
+    """The paper's ex3: DAPPER's discrimination rate and minimum d_pref against the threshold, one curve per
+    query-sampling temperature alpha (left) and per exploration weight beta (right)."""
+    fig = Figure(figsize=(10, 6))
+    axes = fig.subplots(2, 2, sharex=True, squeeze=False)
+    for col, field in enumerate(("alpha", "beta")):
+        for k, (name, by_threshold) in enumerate(parameter_curves(runs, field).items()):
+            for ax, value in zip(axes[:, col], (_discriminable, _min_d_pref), strict=True):
+                _errorbar(ax, name, by_threshold, value, color=f"C{k % 10}")
+        axes[0, col].set_ylabel("discrimination rate")
+        axes[1, col].set_ylabel("min d_pref")
+        axes[1, col].axhline(0.02, color="red", linestyle="--", linewidth=1)
+        axes[0, col].set_title(f"DAPPER by {'α (query sampling)' if field == 'alpha' else 'β (exploration)'}")
+        axes[0, col].legend(fontsize=7)
+        _threshold_axis(axes[1, col], runs)
     fig.set_layout_engine("tight")
     fig.savefig(path, dpi=120)
 
@@ -344,6 +386,7 @@ def write_report(paths: list[Path], out: Path) -> list[Path]:
     for name, draw in (
         ("ex1a.png", figure_ex1a),
         ("ex1b.png", figure_ex1b),
+        ("ex3.png", figure_ex3),
         ("threshold.png", figure_threshold),
         ("calculation_time.png", figure_calculation_time),
         ("d_pref_curve.png", figure_d_pref_curve),
