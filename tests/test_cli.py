@@ -94,3 +94,15 @@ def test_run_errors_are_clear(tmp_path):
         assert proc.returncode == 2 and message in proc.stderr and "Traceback" not in proc.stderr
     proc = _dapper("report", str(tmp_path / "missing"))
     assert proc.returncode == 2 and "does not exist" in proc.stderr
+
+
+def test_cli_defaults_are_the_loops_defaults():
+    # The CLI keeps its defaults literal so that `dapper --help` does not import the training stack.
+    from trainer.cli import build_parser
+    from trainer.loop.config import ExperimentConfig
+
+    for command in ("run", "sweep"):
+        args = build_parser()[0].parse_args([command, "--out", "x"])
+        shared = ("task", "annotator", "preset", "max_queries", "queries_per_iteration", "alpha", "beta")
+        for name in (*shared, "init_spread", "standardise_diversity"):
+            assert getattr(args, name) == getattr(ExperimentConfig, name), (command, name)

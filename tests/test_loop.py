@@ -131,14 +131,14 @@ def test_another_config_in_the_same_directory_is_refused(tmp_path):
 
 
 def test_runs_stored_before_a_field_existed_resume_with_its_old_value(tmp_path):
-    run_experiment(tiny("baseline", max_queries=10), tmp_path)
+    run_experiment(tiny("baseline", max_queries=10, init_spread=0.0), tmp_path)
     path = tmp_path / "config.json"
     stored = json.loads(path.read_text())
     del stored["init_spread"]
     path.write_text(json.dumps(stored))
-    assert Experiment(tiny("baseline", max_queries=20), tmp_path).run()["iterations"] == 2
+    assert Experiment(tiny("baseline", max_queries=20, init_spread=0.0), tmp_path).run()["iterations"] == 2
     with pytest.raises(ValueError, match=r"init_spread: 0\.0 there, 0\.5 here"):
-        Experiment(tiny("baseline", max_queries=20, init_spread=0.5), tmp_path)
+        Experiment(tiny("baseline", max_queries=20), tmp_path)  # today's default
 
 
 def test_init_spread_starts_each_policy_somewhere_else(tmp_path):
@@ -163,28 +163,23 @@ def test_variants_are_named_apart_from_their_method(tmp_path):
     specs = sweep_specs(ExperimentConfig(beta=0.9), ["dapper"], [0.3], [1], tmp_path)
     assert Path(specs[0].out).name == "dapper_medium_s1_beta0.9"
     base = {"method": "dapper", "threshold": 0.3, "task": "posture", "preset": "fast"}
-    stored_before = Run(tmp_path, base | {"beta": 0.6}, [], {})  # stored before seed_design and init_spread
-    spread = Run(tmp_path, base | {"beta": 0.6, "seed_design": "stratified", "init_spread": 0.5}, [], {})
-    assert (stored_before.label, spread.label) == ("dapper (uniform seeds)", "dapper (start ±0.5)")
-    assert Run(tmp_path, base | {"seed_design": "stratified"}, [], {}).label == "dapper"
-    assert colour(spread.label) != colour("dapper")
+    stored_before = {"beta": 0.6, "alpha": 1e-3}  # stored before seed_design and init_spread
+    assert Run(tmp_path, base | stored_before, [], {}).label == "dapper (α=0.001, uniform seeds, start ±0.0)"
+    today = Run(tmp_path, base | {"alpha": 5.0, "seed_design": "stratified", "init_spread": 0.5}, [], {})
+    neutral = Run(tmp_path, base | {"alpha": 5.0, "seed_design": "stratified", "init_spread": 0.0}, [], {})
+    assert (today.label, neutral.label) == ("dapper", "dapper (start ±0.0)")
+    assert colour(neutral.label) != colour("dapper")
 
 
 def test_ex3_curves_group_dapper_runs_by_one_parameter(tmp_path):
     def run(**changes) -> Run:
-        return Run(tmp_path, ExperimentConfig(init_spread=0.5, **changes).to_dict(), [], {})
+        return Run(tmp_path, ExperimentConfig(init_spread=0.0, **changes).to_dict(), [], {})
 
-    runs = [
-        run(alpha=5.0, seed=0),
-        run(alpha=5.0, seed=1),
-        run(alpha=5.0, threshold=0.2),
-        run(),
-        run(method="baseline"),
-    ]
+    runs = [run(seed=0), run(seed=1), run(threshold=0.2), run(alpha=1e-3), run(method="baseline")]
     curves = parameter_curves(runs, "alpha")
-    assert list(curves) == ["α=0.001 (start ±0.5)", "α=5.0 (start ±0.5)"]  # the baseline is not DAPPER
-    assert {t: len(g) for t, g in curves["α=5.0 (start ±0.5)"].items()} == {0.3: 2, 0.2: 1}
-    assert list(parameter_curves(runs, "beta")) == ["β=0.6 (start ±0.5)", "β=0.6 (α=5.0, start ±0.5)"]
+    assert list(curves) == ["α=0.001 (start ±0.0)", "α=5.0 (start ±0.0)"]  # the baseline is not DAPPER
+    assert {t: len(g) for t, g in curves["α=5.0 (start ±0.0)"].items()} == {0.3: 2, 0.2: 1}
+    assert list(parameter_curves(runs, "beta")) == ["β=0.6 (start ±0.0)", "β=0.6 (α=0.001, start ±0.0)"]
 
 
 @pytest.mark.parametrize(

@@ -19,8 +19,18 @@ def _experiment_args(p: argparse.ArgumentParser, many: bool) -> None:
     p.add_argument("--preset", default="fast", choices=list(PRESETS))
     p.add_argument("--max-queries", type=int, default=500)
     p.add_argument("--queries-per-iteration", type=int, default=10, help="N (default 10)")
-    p.add_argument("--alpha", type=float, default=1e-3, help="query-sampling temperature (default 1e-3)")
-    p.add_argument("--beta", type=float, default=0.6, help="weight of R_D in the policy reward (default 0.6)")
+    p.add_argument(
+        "--alpha",
+        type=float,
+        default=5.0,
+        help="query-sampling temperature (default 5; the paper's 1e-3 samples uniformly)",
+    )
+    p.add_argument(
+        "--beta",
+        type=float,
+        default=0.6,
+        help="weight of R_D in the policy reward (default 0.6)",
+    )
     p.add_argument(
         "--standardise-diversity",
         action="store_true",
@@ -29,8 +39,9 @@ def _experiment_args(p: argparse.ArgumentParser, many: bool) -> None:
     p.add_argument(
         "--init-spread",
         type=float,
-        default=0.0,
-        help="start each from-scratch policy at a random command within +-this on the task's features (default 0)",
+        default=0.5,
+        help="start each from-scratch policy at a random command within +-this on the task's features "
+        "(default 0.5; 0: the controller's neutral gait)",
     )
     p.add_argument("--ppo-iterations", type=int, default=None, help="override J, the PPO iterations per policy")
     p.add_argument("--out", type=Path, required=True)

@@ -31,7 +31,11 @@ class ExperimentConfig:
     max_queries: int = 500
     queries_per_iteration: int = 10
     """N."""
-    alpha: float = 1e-3
+    alpha: float = 5.0
+    """Query-sampling temperature. The paper's 1e-3 makes sampling uniform (D is a probability, so the weights
+    differ by at most 0.1 %) and left 7.5-8.5 % of Posture/medium queries decided; at 5 the partners D deems
+    discriminable are asked again with each new policy, 18-26 % were decided and 2 of 4 seeds converged within
+    80 queries (docs/results/README.md, third extension)."""
     beta: float = 0.6
     seed_policies: int | None = None
     """Archive seeds for policy-to-policy methods; None: 10 with the gait action space, 0 with raw joints."""
@@ -53,9 +57,11 @@ class ExperimentConfig:
     standardise_diversity: bool = False
     """Standardise R_D over the feature box like R_H, so that beta weighs terms of the same spread (the paper's
     R_D is D's probability, in [0, 1])."""
-    init_spread: float = 0.0
+    init_spread: float = 0.5
     """Each from-scratch policy starts at a command drawn uniformly in +-init_spread (action units) on the task's
-    features instead of at the controller's neutral gait (0: always neutral; the baseline draws once)."""
+    features instead of at the controller's neutral gait (0: always neutral; the baseline draws once). Random
+    starts spread the learned policies four-fold (body-height sd 5-7 cm against 1.3-2), which every converged
+    run needed."""
     ppo_iterations: int | None = None
     """J override, e.g. the baseline's J in {300, 30, 10} of the calculation-time study."""
     nthread: int | None = None

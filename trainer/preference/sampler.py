@@ -1,8 +1,9 @@
 """Query-partner sampling, Eq. query_policy_sampling: p_x proportional to exp(alpha * D(G(pi_x), G(pi_i))).
 
 The paper's denominator sums over j; we normalise over the candidates pi_x, which is what makes p a
-distribution. With alpha = 1e-3 and D in [0, 1] the weights differ by at most 0.1 %, i.e. sampling is
-practically uniform (research/dapper_cartoon.md, point 5); alpha stays a parameter.
+distribution. With the paper's alpha = 1e-3 and D in [0, 1] the weights differ by at most 0.1 %, i.e. sampling
+is practically uniform (research/dapper_cartoon.md, point 5); the loop's default is 5
+(``ExperimentConfig.alpha`` says why).
 """
 
 from __future__ import annotations
