@@ -143,8 +143,11 @@ def test_runs_stored_before_a_field_existed_resume_with_its_old_value(tmp_path):
 
 def test_init_spread_starts_each_policy_somewhere_else(tmp_path):
     run_experiment(tiny("dapper-no-rd", max_queries=15, init_spread=0.8), tmp_path)
-    heights = [it["features"]["body_height"] for it in read_jsonl(tmp_path / "iterations.jsonl")]
+    iterations = read_jsonl(tmp_path / "iterations.jsonl")
+    heights = [it["features"]["body_height"] for it in iterations]
     assert len(heights) == 3 and max(heights) - min(heights) > 3.0
+    # w/o R_D removes D from the reward only: D is still fitted, for the query sampling.
+    assert all("discriminator" in it for it in iterations[1:])
 
 
 @pytest.mark.parametrize("standardise", [False, True])
@@ -168,6 +171,8 @@ def test_variants_are_named_apart_from_their_method(tmp_path):
     today = Run(tmp_path, base | {"alpha": 5.0, "seed_design": "stratified", "init_spread": 0.5}, [], {})
     neutral = Run(tmp_path, base | {"alpha": 5.0, "seed_design": "stratified", "init_spread": 0.0}, [], {})
     assert (today.label, neutral.label) == ("dapper", "dapper (start ±0.0)")
+    baseline = base | stored_before | {"method": "baseline"}  # it samples no partners from no seeds
+    assert Run(tmp_path, baseline, [], {}).label == "baseline (start ±0.0)"
     assert colour(neutral.label) != colour("dapper")
 
 

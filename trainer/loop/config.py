@@ -14,7 +14,7 @@ import numpy as np
 from trainer.annotators import ANNOTATOR_KINDS, Query, parse_threshold
 from trainer.features.extractor import d_pref, policy_features
 from trainer.features.tasks import Task, get_task, named
-from trainer.loop.methods import get_method
+from trainer.loop.methods import Method, get_method
 from trainer.preference.archive import SEED_DESIGNS
 from trainer.rl.config import get_preset
 
@@ -118,10 +118,26 @@ VARIANT_FIELDS = ("alpha", "beta", "seed_design", "standardise_diversity", "init
 """Hyper-parameters that make a run a variant of its method when they differ from the defaults."""
 
 
+def uses(method: Method, field: str) -> bool:
+    """Whether a method's runs depend on a ``VARIANT_FIELDS`` hyper-parameter: only policy-to-policy methods
+    sample partners (alpha) from seeded archives (seed_design), only methods with an R_D weigh it (beta)."""
+    if field in ("alpha", "seed_design"):
+        return method.policy_to_policy
+    if field in ("beta", "standardise_diversity"):
+        return method.diversity is not None
+    return True
+
+
 def variant(config: dict) -> dict[str, object]:
-    """The ``VARIANT_FIELDS`` of a run's config (a stored run's included) that differ from the defaults."""
+    """The ``VARIANT_FIELDS`` of a run's config (a stored run's included) that differ from the defaults and
+    that its method uses."""
     cfg = ExperimentConfig.from_stored(config)
-    return {k: getattr(cfg, k) for k in VARIANT_FIELDS if getattr(cfg, k) != getattr(ExperimentConfig, k)}
+    method = get_method(cfg.method)
+    return {
+        k: getattr(cfg, k)
+        for k in VARIANT_FIELDS
+        if uses(method, k) and getattr(cfg, k) != getattr(ExperimentConfig, k)
+    }
 
 
 def json_safe(value):

@@ -196,7 +196,9 @@ class Experiment:
         reward_model, fit = self._fit_reward_model(pairs, upto)
         discriminator = Discriminator(self.task, self._seed("discriminator"))
         stats: dict = {"reward_model": fit} if fit else {}
-        if fit and self.method.diversity == "discriminator":
+        # Every policy-to-policy method samples partners with D; only DAPPER also rewards with it (w/o R_D and
+        # Ours-DM remove R_D from the reward, not D from the query sampling).
+        if fit and self.method.policy_to_policy:
             stats["discriminator"] = discriminator.fit(pairs.features_x, pairs.features_i, pairs.y)
         self._models = (upto, reward_model, discriminator, stats)
         return reward_model, discriminator, stats
