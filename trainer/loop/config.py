@@ -33,9 +33,10 @@ class ExperimentConfig:
     """N."""
     alpha: float = 5.0
     """Query-sampling temperature. The paper's 1e-3 makes sampling uniform (D is a probability, so the weights
-    differ by at most 0.1 %) and left 7.5-8.5 % of Posture/medium queries decided; at 5 the partners D deems
-    discriminable are asked again with each new policy, 18-26 % were decided and 2 of 4 seeds converged within
-    80 queries (docs/results/README.md, third extension)."""
+    differ by at most 0.1 %): on Posture/medium 9.5-22 % of queries were decided, fewer as the archive filled
+    with alike learned policies, and 1 of 4 seeds converged; at 5 the partners D deems discriminable are asked
+    again with each new policy, 21-26 % were decided and 3 of 4 seeds converged within 100 queries
+    (docs/results/README.md, third extension)."""
     beta: float = 0.6
     seed_policies: int | None = None
     """Archive seeds for policy-to-policy methods; None: 10 with the gait action space, 0 with raw joints."""
