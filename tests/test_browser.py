@@ -123,7 +123,7 @@ def test_label_page_with_a_live_trainer(platform, page, browser):
     q1 = wait_until(lambda: (r := query(platform, eid, q1["id"]))["status"] == "labelled" and r, what="key answer")
     assert q1["choice"] == "left" and q1["annotator"] == "alice"
     assert q1["y"] == (1.0 if q1["left_is_x"] else 0.0)
-    page.wait_for_function("document.querySelector('#batch-progress').textContent.includes('1 of 5')")
+    page.wait_for_function("document.querySelector('#batch-progress')?.textContent.includes('1 of 5')")
 
     # An answer by mouse.
     q2 = on_screen(platform, eid)
@@ -131,7 +131,7 @@ def test_label_page_with_a_live_trainer(platform, page, browser):
     page.click("#answer-right")
     q2 = wait_until(lambda: (r := query(platform, eid, q2["id"]))["status"] == "labelled" and r, what="click")
     assert q2["choice"] == "right" and q2["y"] == (0.0 if q2["left_is_x"] else 1.0)
-    page.wait_for_function("document.querySelector('#batch-progress').textContent.includes('2 of 5')")
+    page.wait_for_function("document.querySelector('#batch-progress')?.textContent.includes('2 of 5')")
 
     # Undo: the answer is gone, the same query is on screen again, and a new answer replaces it.
     page.click("#undo")
@@ -185,7 +185,7 @@ def test_label_page_with_a_live_trainer(platform, page, browser):
     # Paused: a clear message, and the page goes on by itself when resumed.
     assert platform.http.post(f"/api/v1/experiments/{eid}/pause", headers=AUTH).status_code == 200
     page.click("#answer-left")
-    page.wait_for_function("document.querySelector('#status-title').textContent === 'Paused'", timeout=20_000)
+    page.wait_for_function("document.querySelector('#status-title')?.textContent === 'Paused'", timeout=20_000)
     page.screenshot(path=SHOTS / "label_paused.png")
     assert platform.http.post(f"/api/v1/experiments/{eid}/resume", headers=AUTH).status_code == 200
     page.wait_for_selector("#query-screen", state="visible", timeout=60_000)
@@ -195,7 +195,7 @@ def test_label_page_with_a_live_trainer(platform, page, browser):
         page.click("#answer-right")
         page.wait_for_timeout(300)
     page.wait_for_function(
-        "document.querySelector('#status-title').textContent === 'Finished: thank you!'", timeout=240_000
+        "document.querySelector('#status-title')?.textContent === 'Finished: thank you!'", timeout=240_000
     )
     labels = platform.http.get(f"/api/v1/experiments/{eid}/queries", headers=AUTH).json()
     assert [q["annotator"] for q in labels] == ["alice"] * 10
@@ -241,10 +241,10 @@ def test_pages_without_a_trainer(platform, page):
     assert "access code" in page.inner_text("#name-error")
     page.fill("#code-input", "s3cret")
     page.click("#name-form button[type=submit]")
-    page.wait_for_function("document.querySelector('#status-title').textContent === 'Not started yet'")
+    page.wait_for_function("document.querySelector('#status-title')?.textContent === 'Not started yet'")
     # A reload remembers the name and the code.
     page.reload()
-    page.wait_for_function("document.querySelector('#status-title').textContent === 'Not started yet'")
+    page.wait_for_function("document.querySelector('#status-title')?.textContent === 'Not started yet'")
     assert page.inner_text("#who") == "Answering as bob"
 
     # Phone width: nothing wider than the screen.
@@ -262,19 +262,19 @@ def test_pages_without_a_trainer(platform, page):
     page.uncheck("#f-start")
     page.click("#new-experiment button[type=submit]")
     page.wait_for_url(f"{base}/experiments/*")
-    page.wait_for_function("document.querySelector('#exp-status').textContent === 'created'")
+    page.wait_for_function("document.querySelector('#exp-status')?.textContent === 'created'")
     made = platform.http.get("/api/v1/experiments", headers=AUTH).json()[-1]
     assert (made["name"], made["threshold"], made["preset"]) == ("from the form", 0.25, "tiny")
     assert made["status"] == "created"
     page.click("button[data-action=start]")
-    page.wait_for_function("document.querySelector('#exp-status').textContent === 'running'")
+    page.wait_for_function("document.querySelector('#exp-status')?.textContent === 'running'")
     assert platform.get(made["id"])["status"] == "running"
 
     # A bad value in the form: the API's message, no navigation.
     page.goto(f"{base}/experiments/new")
     page.fill("#f-threshold", "huge")
     page.click("#new-experiment button[type=submit]")
-    page.wait_for_function("document.querySelector('#form-error').textContent.length > 0")
+    page.wait_for_function("document.querySelector('#form-error')?.textContent.length > 0")
     assert "threshold" in page.inner_text("#form-error")
 
     # The list shows both, with links to their pages.
@@ -282,7 +282,7 @@ def test_pages_without_a_trainer(platform, page):
     page.wait_for_function("document.querySelectorAll('#experiments tbody tr').length === 2")
     page.click(f"a[href='/label/{made['id']}']")
     page.wait_for_url(f"{base}/label/{made['id']}")
-    page.wait_for_function("document.querySelector('#status-title').textContent === 'Nothing to label here'")
+    page.wait_for_function("document.querySelector('#status-title')?.textContent === 'Nothing to label here'")
     assert "scripted 'simulated' annotator" in page.inner_text("#status-text")
     page.goto(f"{base}/experiments")
     page.wait_for_function("document.querySelectorAll('#experiments tbody tr').length === 2")
