@@ -12,45 +12,36 @@ from __future__ import annotations
 
 import numpy as np
 
-from trainer.features.extractor import policy_features
-from trainer.rl.constraints import CONSTRAINT_NAMES, step_costs
-from trainer.sim.env import QuadrupedEnv
+from trainer.rl.config import get_preset
+from trainer.rl.constraints import CONSTRAINT_NAMES
+from trainer.rl.evaluate import Rollout, generate_trajectories
+from trainer.rl.policy import Policy
+from trainer.sim.gait import N_GAIT_ACTIONS
 
 # (label, body-height action, cycle action): 0.52 m / 0.40 s neutral, 0.30 m is crawl's f*, 0.50 s the cycle f*.
 COMMANDS = [("neutral", 0.0, 0.0), ("cycle 0.5 s", 0.0, 0.25), ("height 0.30 m", -0.815, 0.0)]
 CONTROLLERS = [("defaults", {}), ("pendulum compensation 0.5", {"pendulum_compensation": 0.5})]
-EPISODES, LENGTH, BUDGET = 64, 128, 10
+CFG = get_preset("fast")
 
 
-def envelope(height: float, cycle: float, overrides: dict[str, float], seed: int) -> dict[str, np.ndarray]:
-    action = np.zeros((EPISODES, 22))
-    action[:, 0], action[:, 2] = height, cycle
-    with QuadrupedEnv(EPISODES, "gait", LENGTH, seed=seed, gait_overrides=overrides) as env:
-        env.reset()
-        features = np.full((EPISODES, LENGTH, 6), np.nan)
-        outside = np.zeros((EPISODES, LENGTH))
-        costs, fell, ended = np.zeros((EPISODES, 4)), np.zeros(EPISODES, bool), np.zeros(EPISODES, bool)
-        for t in range(LENGTH):
-            batch = env.step(action)
-            running = ~ended
-            features[running, t] = batch.features[running]
-            outside[running, t] = np.abs(batch.velocity[running, 0] - 1.0) > 0.2
-            costs[running] += step_costs(batch, LENGTH)[running]
-            fell |= batch.fell & running
-            ended |= batch.done
-    return {"features": features, "outside": outside, "costs": costs, "fell": fell}
+def envelope(height: float, cycle: float, overrides: dict[str, float], seed: int) -> Rollout:
+    action = np.zeros(N_GAIT_ACTIONS)
+    action[0], action[2] = height, cycle
+    policy = Policy.constant(action, {"kind": "constant"})
+    return generate_trajectories(policy, CFG, CFG.eval_episodes, seed, gait_overrides=overrides)
 
 
 def main() -> None:
     for label, height, cycle in COMMANDS:
         for name, overrides in CONTROLLERS:
             runs = [envelope(height, cycle, overrides, seed) for seed in (1, 2)]
-            sat = [float(((r["costs"] <= BUDGET).all(axis=1) & ~r["fell"]).mean()) for r in runs]
-            f_pi = np.nanmean(np.concatenate([policy_features(r["features"]) for r in runs]), axis=0)
-            costs = np.concatenate([r["costs"] for r in runs]).mean(axis=0)
-            blocks = np.concatenate([r["outside"] for r in runs]).mean(axis=0).reshape(-1, 16).mean(axis=1)
+            sat = [float(((r.costs <= CFG.cost_limit).all(axis=1) & ~r.fell).mean()) for r in runs]
+            f_pi = np.nanmean(np.concatenate([r.episode_features for r in runs]), axis=0)
+            costs = np.concatenate([r.costs for r in runs]).mean(axis=0)
+            outside = np.concatenate([np.abs(r.velocity_x - 1.0) > 0.2 for r in runs])
+            blocks = outside.mean(axis=0).reshape(-1, 16).mean(axis=1)
             print(f"{label}, {name}: features {np.round(f_pi, 2).tolist()}")
-            falls = np.mean([r["fell"] for r in runs])
+            falls = np.mean([r.fell for r in runs])
             print(f"  satisfaction {sat[0]:.2f} / {sat[1]:.2f} (seeds 1 / 2), falls {falls:.2f}")
             print(f"  mean steps outside: {dict(zip(CONSTRAINT_NAMES, np.round(costs, 2).tolist(), strict=True))}")
             print(f"  share outside the vx margin per 16 steps: {np.round(blocks, 2).tolist()}")

@@ -48,6 +48,12 @@ def colour(label: str) -> str:
     return f"C{(list(METHODS).index(method) + (len(METHODS) if suffix else 0)) % 10}"
 
 
+def _named(name: str, changed: dict[str, object]) -> str:
+    """``name``, followed by the hyper-parameters in ``changed`` as the legends write them."""
+    parts = [VARIANT_NAMES[k].format(v) for k, v in changed.items()]
+    return f"{name} ({', '.join(parts)})" if parts else name
+
+
 @dataclass
 class Run:
     path: Path
@@ -58,8 +64,7 @@ class Run:
     @property
     def label(self) -> str:
         """The method's name, with the hyper-parameters that differ from the defaults."""
-        changed = [VARIANT_NAMES[k].format(v) for k, v in variant(self.config).items()]
-        return f"{self.config['method']} ({', '.join(changed)})" if changed else self.config["method"]
+        return _named(self.config["method"], variant(self.config))
 
     @property
     def key(self) -> tuple[str, float]:
@@ -196,9 +201,8 @@ def parameter_curves(runs: list[Run], field: str) -> dict[str, dict[float, list[
         if r.config["method"] != "dapper":
             continue
         value = getattr(ExperimentConfig.from_stored(r.config), field)
-        others = [VARIANT_NAMES[k].format(v) for k, v in variant(r.config).items() if k != field]
-        name = VARIANT_NAMES[field].format(value) + (f" ({', '.join(others)})" if others else "")
-        curves[name][r.config["threshold"]].append(r)
+        others = {k: v for k, v in variant(r.config).items() if k != field}
+        curves[_named(VARIANT_NAMES[field].format(value), others)][r.config["threshold"]].append(r)
     return {name: dict(by_threshold) for name, by_threshold in sorted(curves.items())}
 
 

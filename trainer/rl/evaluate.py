@@ -44,15 +44,19 @@ def generate_trajectories(
     seed: int,
     episode_length: int | None = None,
     action_std: np.ndarray | None = None,
+    gait_overrides: dict[str, float] | None = None,
 ) -> Rollout:
     """Roll out ``episodes`` episodes of ``policy`` in parallel, one per environment.
 
     The policy acts deterministically (its mean) unless ``action_std`` gives Gaussian action noise, as in the
-    stochastic policy that collected its training data.
+    stochastic policy that collected its training data. ``gait_overrides`` change gait-controller gains
+    (``QuadrupedEnv``), for studies of the controller itself.
     """
     length = episode_length or cfg.episode_length
     noise = np.random.default_rng(seed)
-    with QuadrupedEnv(episodes, cfg.action_space, length, seed=seed, nthread=cfg.nthread) as env:
+    with QuadrupedEnv(
+        episodes, cfg.action_space, length, seed=seed, nthread=cfg.nthread, gait_overrides=gait_overrides
+    ) as env:
         obs = env.reset()
         features = np.full((episodes, length, 6), np.nan)
         qpos = np.zeros((episodes, length, env.model.nq))
