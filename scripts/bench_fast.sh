@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Measure the fast preset on every task (and a second posture seed); one JSON file per run in docs/benchmarks/.
-# Resumable: runs whose JSON already exists are skipped. Usage: bash scripts/bench_fast.sh [outdir]
+# Measure the fast preset on every task (and more posture seeds), then the gait tasks with 240 PPO iterations
+# instead of 80 (what bounds them at 80 is training time, docs/benchmarks.md); one JSON file per run in
+# docs/benchmarks/. Resumable: runs whose JSON already exists are skipped. Usage: bash scripts/bench_fast.sh [outdir]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 out=${1:-docs/benchmarks}
@@ -11,4 +12,10 @@ for run in posture:0 posture:1 posture:2 trot_only:0 normal:0 crawl:0; do
   [ -s "$file" ] && continue
   .venv/bin/dapper bench train --preset fast --task "$task" --seed "$seed" --video "$out/fast_${task}_seed${seed}.webm" \
     > "$file.tmp" && mv "$file.tmp" "$file"
+done
+for run in trot_only:0 trot_only:1 normal:0 crawl:0; do
+  task=${run%%:*}; seed=${run##*:}
+  file="$out/fast_${task}_seed${seed}_j240.json"
+  [ -s "$file" ] && continue
+  .venv/bin/dapper bench train --preset fast --task "$task" --seed "$seed" --iterations 240 > "$file.tmp" && mv "$file.tmp" "$file"
 done

@@ -6,12 +6,14 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+import torch
 
 from trainer.features import get_task
 from trainer.rl import FeatureTargetReward, LagrangeMultipliers, Policy, get_preset, train_policy
 from trainer.rl.constraints import step_costs
 from trainer.rl.evaluate import evaluate_policy, generate_trajectories
-from trainer.sim.env import StepBatch
+from trainer.rl.vec_env import ConstrainedVecEnv
+from trainer.sim.env import QuadrupedEnv, StepBatch
 
 
 def test_multiplier_rises_above_budget_and_falls_back_below():
@@ -62,18 +64,35 @@ def test_indicator_costs_and_a_fall_charges_the_rest_of_the_episode():
 
 def test_short_training_run_improves_its_return_and_checkpoint_round_trips(tmp_path):
     # 128 robots for 24 iterations (about 10 s). The multipliers are held at zero so that the return is the
-    # task reward the policy optimises; four iterations of 32 steps cover one 128-step episode, so the first
-    # and last four iterations see the same parts of an episode.
+    # task reward the policy optimises. Episode clocks are staggered but every robot starts walking at once,
+    # so only after the first 128 steps (four iterations) does each iteration mix all parts of an episode.
     cfg = get_preset("fast", num_envs=128, num_iterations=24, lambda_lr=0.0, nthread=2)
     result = train_policy(cfg, FeatureTargetReward(get_task("crawl")), seed=0)
     rewards = [h["task_reward"] for h in result.history]
-    assert np.mean(rewards[-4:]) > np.mean(rewards[:4]) + 0.02
+    assert np.mean(rewards[-4:]) > np.mean(rewards[4:8]) + 0.02
     assert result.env_steps == cfg.num_envs * cfg.num_steps_per_env * cfg.num_iterations
     path = result.policy.save(tmp_path / "policy.pt")
     loaded = Policy.load(path)
     obs = np.random.default_rng(0).normal(size=(5, result.policy.meta["num_obs"]))
     assert np.array_equal(loaded(obs), result.policy(obs))
     assert loaded.meta["config"]["preset"] == "fast"
+
+
+def test_training_episodes_start_staggered_over_the_episode_length(tiny_cfg):
+    env = QuadrupedEnv(16, episode_length=64, seed=0, nthread=2)
+    try:
+        vec = ConstrainedVecEnv(env, FeatureTargetReward(get_task("posture")), tiny_cfg)
+        start = env.episode_step.copy()
+        assert len(set(start.tolist())) >= 10 and start.min() >= 0 and start.max() < 64
+        first_time_out = np.full(16, -1)
+        for t in range(1, 65):
+            vec.step(torch.zeros(16, env.num_actions))
+            first_time_out = np.where((first_time_out < 0) & vec.last_batch.time_out, t, first_time_out)
+        timed_out = first_time_out > 0
+        assert timed_out.sum() >= 12  # the nominal gait does not fall in 1.3 s
+        assert np.array_equal(first_time_out[timed_out], 64 - start[timed_out])
+    finally:
+        env.close()
 
 
 def test_training_is_reproducible_under_a_seed(tiny_cfg):

@@ -32,6 +32,7 @@ class ConstrainedVecEnv(VecEnv):
             len(CONSTRAINTS), cfg.cost_limit, cfg.lambda_lr, cfg.lambda_init, cfg.lambda_max
         )
         self._obs = self._pack(env.reset(), env.privileged(np.full((env.num_envs, 6), np.nan)))
+        env.stagger_episodes()
         self._cost_sum = np.zeros(len(CONSTRAINTS))
         self._steps = 0
         self.last_batch: StepBatch | None = None

@@ -149,6 +149,16 @@ class QuadrupedEnv:
         self._reset_idx(np.arange(self.num_envs))
         return self._observe()
 
+    def stagger_episodes(self) -> None:
+        """Spread the episode clocks uniformly over the episode length (first episodes end early).
+
+        Training batches are a few dozen steps of every environment; with all episodes started together, each
+        batch saw one stretch of the episode only (steps 0-31, then 32-63, ...), and its costs swung between
+        24 and 60-75 steps per episode from one PPO iteration to the next. rsl_rl's runner offers the same
+        spread (``init_at_random_ep_len``) for the same reason.
+        """
+        self.episode_step[:] = self.rng.integers(0, self.episode_length, size=self.num_envs)
+
     def _walking_starts(self, steps: int) -> tuple[np.ndarray, dict[str, np.ndarray]] | None:
         """States of robots that walked ``steps`` steps from a planted start without falling, and their clocks."""
         everyone = np.arange(self.num_envs)
