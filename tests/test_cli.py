@@ -29,6 +29,7 @@ def test_bench_train_tiny_prints_one_json_object(tmp_path):
     ):
         assert key in out
     assert out["features"]["body_height"] > 0 and out["env_steps"] > 0
+    assert out["versions"]["mujoco"].startswith("4.") and set(out["versions"]) >= {"torch", "numpy"}
     assert video.stat().st_size > 1000
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from importlib.metadata import version
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +16,10 @@ from trainer.rl.evaluate import evaluate_policy, generate_trajectories
 from trainer.rl.rewards import FeatureTargetReward
 from trainer.rl.runner import train_policy
 from trainer.sim.env import QuadrupedEnv
+
+LIBRARIES = ("mujoco", "torch", "numpy", "rsl-rl-lib")
+"""Whose floating point a policy's course depends on: the same seed and code on another release of one of
+them trained posture seed 0 to d_pref 0.025 on 2026-12-13 and 0.060 on 2026-12-15 (docs/benchmarks.md)."""
 
 
 def raw_rollout_rate(cfg: LagrangianPPOConfig, seconds: float = 6.0) -> tuple[float, float]:
@@ -70,6 +75,7 @@ def bench_train(
         ),
         **evaluation.to_dict(),
         "final_lambdas": result.history[-1]["lambdas"],
+        "versions": {name: version(name) for name in LIBRARIES},
     }
     if video is not None:
         roll = generate_trajectories(result.policy, cfg, episodes=1, seed=seed + 20_000, episode_length=150)
