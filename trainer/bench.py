@@ -18,8 +18,8 @@ from trainer.rl.runner import train_policy
 from trainer.sim.env import QuadrupedEnv
 
 LIBRARIES = ("mujoco", "torch", "numpy", "rsl-rl-lib")
-"""Whose floating point a policy's course depends on: the same seed and code on another release of one of
-them trained posture seed 0 to d_pref 0.025 on 2026-12-13 and 0.060 on 2026-12-15 (docs/benchmarks.md)."""
+"""Whose floating point a policy's course depends on: the same seed and code trained posture seed 0 to d_pref
+0.025 on 2026-12-13 and to 0.060 on the install of 2026-12-15 (docs/benchmarks.md)."""
 
 
 def raw_rollout_rate(cfg: LagrangianPPOConfig, seconds: float = 6.0) -> tuple[float, float]:
