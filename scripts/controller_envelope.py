@@ -62,11 +62,6 @@ def envelope(
     return generate_trajectories(policy, CFG, CFG.eval_episodes, seed, action_std=action_std, gait_overrides=overrides)
 
 
-def satisfaction(roll: Rollout) -> float:
-    """Share of episodes within every constraint budget and without a fall."""
-    return float(((roll.costs <= CFG.cost_limit).all(axis=1) & ~roll.fell).mean())
-
-
 def touchdown_lateness(height: float, cycle: float, overrides: dict[str, float], seed: int) -> np.ndarray:
     """Mean clock phase of each leg (cycle fraction) at the steps where its foot touched down, after 20 steps.
 
@@ -94,7 +89,7 @@ def main() -> None:
     for label, height, cycle in COMMANDS:
         for name, overrides in CONTROLLERS:
             runs = [envelope(height, cycle, overrides, seed) for seed in (1, 2)]
-            sat = [satisfaction(r) for r in runs]
+            sat = [float(r.within_budgets(CFG.cost_limit).mean()) for r in runs]
             f_pi = np.nanmean(np.concatenate([r.episode_features for r in runs]), axis=0)
             costs = np.concatenate([r.costs for r in runs]).mean(axis=0)
             outside = np.concatenate([np.abs(r.velocity_x - 1.0) > 0.2 for r in runs])
@@ -113,7 +108,7 @@ def main() -> None:
         std[list(dims)] = CFG.init_std * GAIT_EXPLORATION[list(dims)]
         runs = [envelope(0.0, 0.0, {}, seed, action_std=std) for seed in (1, 2)]
         costs = np.concatenate([r.costs for r in runs]).mean(axis=0)
-        sat = np.mean([satisfaction(r) for r in runs])
+        sat = np.mean([r.within_budgets(CFG.cost_limit).mean() for r in runs])
         print(f"neutral, defaults, exploration noise on {group}: satisfaction {sat:.2f}, mean steps outside:")
         print(f"  {dict(zip(CONSTRAINT_NAMES, np.round(costs, 2).tolist(), strict=True))}")
 

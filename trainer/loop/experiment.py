@@ -347,7 +347,7 @@ class Experiment:
         labels = [r["y"] for r in rows]
         all_labels = [q["y"] for q in self.queries]
         previous_min = min((it["d_pref"] for it in self.iterations), default=math.inf)
-        within = (evaluation.costs <= self.ppo.cost_limit).all(axis=1) & ~evaluation.fell
+        within = evaluation.within_budgets(self.ppo.cost_limit)
         line = {
             "iteration": i,
             "policy_id": current,

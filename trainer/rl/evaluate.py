@@ -36,6 +36,10 @@ class Rollout:
         """f(pi) of each episode, (E, 6)."""
         return policy_features(self.features)
 
+    def within_budgets(self, cost_limit: float) -> np.ndarray:
+        """(E,) whether each episode kept every constraint within ``cost_limit`` steps and did not fall."""
+        return (self.costs <= cost_limit).all(axis=1) & ~self.fell
+
 
 def generate_trajectories(
     policy: Policy,
@@ -102,12 +106,11 @@ def evaluate_policy(policy: Policy, cfg: LagrangianPPOConfig, task: Task, seed: 
     """The benchmark's metrics over ``cfg.eval_episodes`` fresh episodes (seeded apart from training)."""
     roll = generate_trajectories(policy, cfg, cfg.eval_episodes, seed)
     f_pi = np.nanmean(roll.episode_features, axis=0)
-    within = (roll.costs <= cfg.cost_limit).all(axis=1) & ~roll.fell
     return Evaluation(
         features=dict(zip(FEATURE_NAMES, np.round(f_pi, 3).tolist(), strict=True)),
         d_pref=float(d_pref(f_pi, task)),
         mean_vx=float(np.nanmean(roll.velocity_x)),
-        constraint_satisfaction=float(within.mean()),
+        constraint_satisfaction=float(roll.within_budgets(cfg.cost_limit).mean()),
         fall_rate=float(roll.fell.mean()),
         episode_costs=dict(zip(CONSTRAINT_NAMES, roll.costs.mean(axis=0).round(2).tolist(), strict=True)),
     )
