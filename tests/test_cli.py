@@ -97,6 +97,17 @@ def test_run_errors_are_clear(tmp_path):
     assert proc.returncode == 2 and "does not exist" in proc.stderr
 
 
+def test_the_command_line_and_the_server_start_without_the_training_stack():
+    # So that `dapper --help`, a bad argument and `dapper serve` answer within a second or two: importing torch,
+    # rsl_rl and MuJoCo took about 4 s of the 7 s `dapper bench train --task gallop` needed to say what is wrong.
+    code = (
+        "import sys, trainer.cli, server.cli, server.main\n"
+        "print([m for m in ('torch', 'rsl_rl', 'mujoco') if m in sys.modules])"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0 and proc.stdout.strip() == "[]", proc.stdout + proc.stderr
+
+
 def test_cli_defaults_are_the_loops_defaults():
     # The CLI keeps its defaults literal so that `dapper --help` does not import the training stack.
     from trainer.cli import build_parser

@@ -8,8 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from trainer.loop import METHODS, Experiment, ExperimentConfig, read_jsonl, run_experiment
-from trainer.loop.config import json_safe
+from trainer.loop.config import ExperimentConfig, json_safe, read_jsonl
+from trainer.loop.experiment import Experiment, run_experiment
+from trainer.loop.methods import METHODS
 from trainer.loop.report import Run, colour, parameter_curves
 from trainer.loop.sweep import sweep_specs
 

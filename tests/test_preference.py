@@ -11,18 +11,12 @@ import torch
 from trainer.annotators import SimulatedAnnotator
 from trainer.annotators.base import Query
 from trainer.features import d_pref, get_task
-from trainer.preference import (
-    CombinedReward,
-    DiscriminabilityReward,
-    Discriminator,
-    DiscriminatorConfig,
-    DistanceReward,
-    PreferencePairs,
-    PreferenceRewardModel,
-    QuerySampler,
-)
-from trainer.preference.archive import FEATURE_ACTION, SEED_COMMAND_RANGE, seed_commands
+from trainer.preference.commands import FEATURE_ACTION, SEED_COMMAND_RANGE, seed_commands
+from trainer.preference.discriminator import Discriminator, DiscriminatorConfig
 from trainer.preference.features import task_inputs
+from trainer.preference.reward_model import PreferencePairs, PreferenceRewardModel
+from trainer.preference.rewards import CombinedReward, DiscriminabilityReward, DistanceReward
+from trainer.preference.sampler import QuerySampler
 from trainer.sim.env import StepBatch
 from trainer.sim.gait import N_GAIT_ACTIONS
 

@@ -9,9 +9,12 @@ import pytest
 import torch
 
 from trainer.features import get_task
-from trainer.rl import FeatureTargetReward, LagrangeMultipliers, Policy, get_preset, train_policy
-from trainer.rl.constraints import step_costs
+from trainer.rl.config import get_preset
+from trainer.rl.constraints import LagrangeMultipliers, step_costs
 from trainer.rl.evaluate import evaluate_policy, generate_trajectories
+from trainer.rl.policy import Policy
+from trainer.rl.rewards import FeatureTargetReward
+from trainer.rl.runner import train_policy
 from trainer.rl.vec_env import ConstrainedVecEnv
 from trainer.sim.env import QuadrupedEnv, StepBatch
 

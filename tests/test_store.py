@@ -185,7 +185,8 @@ def test_undo_only_ones_own_answer(db):
 def test_the_loop_runs_on_answers_that_arrive_through_the_database(db, tmp_path):
     """A tiny DAPPER run whose annotator is a thread answering through the database, as a human would."""
     from trainer.features import d_pref, get_task
-    from trainer.loop import Experiment, ExperimentConfig
+    from trainer.loop.config import ExperimentConfig
+    from trainer.loop.experiment import Experiment
 
     exp = new_experiment(db)
     task = get_task("posture")

@@ -20,7 +20,8 @@ import viser
 
 from trainer.features.tasks import get_task
 from trainer.loop.config import ExperimentConfig
-from trainer.preference.archive import ArchiveEntry, PolicyArchive, seed_commands, seed_policy
+from trainer.preference.archive import ArchiveEntry, PolicyArchive, seed_policy
+from trainer.preference.commands import seed_commands
 from trainer.rl.evaluate import generate_trajectories
 from trainer.rl.policy import Policy
 from trainer.sim.env import MODEL_PATH, QuadrupedEnv

@@ -87,7 +87,7 @@ def build_parser() -> tuple[argparse.ArgumentParser, argparse._SubParsersAction]
 
 
 def _config(args: argparse.Namespace, **fields: object):
-    from trainer.loop import ExperimentConfig
+    from trainer.loop.config import ExperimentConfig
 
     return ExperimentConfig(
         task=args.task,
@@ -107,7 +107,7 @@ def _config(args: argparse.Namespace, **fields: object):
 def _run(args: argparse.Namespace) -> dict:
     from tqdm import tqdm
 
-    from trainer.loop import Experiment
+    from trainer.loop.experiment import Experiment
 
     cfg = _config(args, method=args.method, threshold=args.threshold, seed=args.seed)
     bar = tqdm(total=cfg.max_queries, desc=f"{cfg.method} {cfg.task}", unit="query")

@@ -15,7 +15,7 @@ from trainer.annotators import ANNOTATOR_KINDS, Query, parse_threshold
 from trainer.features.extractor import d_pref, policy_features
 from trainer.features.tasks import Task, get_task, named
 from trainer.loop.methods import Method, get_method
-from trainer.preference.archive import SEED_DESIGNS
+from trainer.preference.commands import SEED_DESIGNS
 from trainer.rl.config import get_preset
 
 

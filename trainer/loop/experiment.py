@@ -29,14 +29,8 @@ from trainer.features.extractor import d_pref
 from trainer.features.tasks import Task, get_task, named
 from trainer.loop.config import ExperimentConfig, append_jsonl, json_safe, query_row, read_jsonl, run_summary
 from trainer.loop.methods import Method, get_method
-from trainer.preference.archive import (
-    ArchiveEntry,
-    PolicyArchive,
-    random_command,
-    seed_commands,
-    seed_policy,
-    write_json_atomic,
-)
+from trainer.preference.archive import ArchiveEntry, PolicyArchive, seed_policy, write_json_atomic
+from trainer.preference.commands import random_command, seed_commands
 from trainer.preference.discriminator import Discriminator
 from trainer.preference.reward_model import PreferencePairs, PreferenceRewardModel
 from trainer.preference.rewards import CombinedReward, DiscriminabilityReward, DistanceReward

@@ -1,8 +1,10 @@
 """Render a replay (a sequence of generalised positions) offscreen to a WebM clip that browsers play.
 
-OpenCV's wheels have no H.264 encoder, and mp4v (MPEG-4 part 2) does not play in browsers; VP9 and VP8 in WebM
-do, so clips are written as VP9 with VP8 as the fallback. Shadows are off: on a software (llvmpipe) renderer
-they cost about ten times the frame rate.
+OpenCV's wheels have no H.264 encoder, and mp4v (MPEG-4 part 2) does not play in browsers; VP8 and VP9 in WebM
+do. Clips are VP8, VP9 the fallback: OpenCV's writer offers no encoder speed setting, and at its defaults VP9
+took 3.3 s for a 1.3 s clip at 480 x 270 against VP8's 2.0 s (rendering included; the same 38.6 dB PSNR to the
+rendered frames, files 26 % larger), time that annotators wait for after every policy. Shadows are off: on a
+software (llvmpipe) renderer they cost about ten times the frame rate.
 """
 
 from __future__ import annotations
@@ -18,13 +20,14 @@ import numpy as np
 
 from trainer.sim.env import MODEL_PATH
 
-CODECS = ("VP90", "VP80")
+CODECS = ("VP80", "VP90")
 
 
 @contextlib.contextmanager
 def _stderr_silenced():
-    """OpenCV's FFmpeg backend prints "tag VP90 is not supported with codec id 166" on every VP9 writer it opens
-    (and then writes VP9 all the same), straight to file descriptor 2; a worker would print it for every clip."""
+    """OpenCV's FFmpeg backend prints "tag 'VP80' is not supported with codec id 139" on every VP8 writer it
+    opens (and then writes VP8 all the same; VP9 likewise), straight to file descriptor 2; a worker would print it
+    for every clip."""
     sys.stderr.flush()
     saved = os.dup(2)
     with open(os.devnull, "w") as null:

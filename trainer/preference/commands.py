@@ -1,0 +1,54 @@
+"""Gait commands on a task's features: where the archive's seed policies sit and where from-scratch policies start.
+
+Numpy only, apart from the policies that send them (``archive.seed_policy``), so that the configuration, the
+command line and the server can validate a seed design without importing torch.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from trainer.features.tasks import FEATURE_NAMES, Task
+from trainer.sim.gait import N_GAIT_ACTIONS
+
+FEATURE_ACTION = {n: k for k, n in enumerate(FEATURE_NAMES)}
+"""Gait action dimension that commands each feature (height, incline, cycle, then the three phase offsets)."""
+SEED_DESIGNS = ("stratified", "uniform")
+SEED_COMMAND_RANGE = 0.8
+"""Seed policies' commands are uniform in +-0.8 of the action range: the extremes trip the controller."""
+
+
+def _feature_dims(task: Task) -> list[int]:
+    return [FEATURE_ACTION[name] for name in task.feature_names]
+
+
+def random_command(task: Task, rng: np.random.Generator, spread: float) -> np.ndarray:
+    """A gait action that is 0 except on the dimensions commanding the task's features, drawn uniformly in
+    +-``spread`` there."""
+    action = np.zeros(N_GAIT_ACTIONS)
+    action[_feature_dims(task)] = rng.uniform(-spread, spread, len(task.feature_names))
+    return action
+
+
+def seed_commands(task: Task, n: int, design: str, seed_of: Callable[..., int]) -> np.ndarray:
+    """n gait commands (n, N_GAIT_ACTIONS) for the archive's seed policies in +-0.8 on the task's features.
+
+    "stratified": a Latin hypercube, i.e. each feature's range cut into n equal strata with one seed in each,
+    from the generator ``seed_of("seed-design")``. Independent uniform draws ("uniform", one generator
+    ``seed_of("seed-policy", k)`` per seed, the design of runs made before 2026-12-14) left every extreme seed of
+    one Posture run on the same side (all three seeds that learned policies could be told apart from leaned
+    back), so R_H only learned "lean forward" and its optimum sat in a corner of the box; stratified seeds put
+    partners far out on both sides of every feature.
+    """
+    if design == "uniform":
+        rngs = [np.random.default_rng(seed_of("seed-policy", k)) for k in range(n)]
+        return np.stack([random_command(task, rng, SEED_COMMAND_RANGE) for rng in rngs])
+    rng = np.random.default_rng(seed_of("seed-design"))
+    dims = _feature_dims(task)
+    strata = np.stack([rng.permutation(n) for _ in dims], axis=1)
+    unit = (strata + rng.uniform(size=strata.shape)) / n
+    commands = np.zeros((n, N_GAIT_ACTIONS))
+    commands[:, dims] = SEED_COMMAND_RANGE * (2.0 * unit - 1.0)
+    return commands
