@@ -6,16 +6,20 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 out=${1:-docs/benchmarks}
 mkdir -p "$out"
+
+# bench TASK SEED SUFFIX [extra dapper bench train arguments]: one run into $out/fast_TASK_seedSEED$SUFFIX.json
+bench() {
+  local task=$1 seed=$2 file="$out/fast_$1_seed$2$3.json"
+  shift 3
+  [ -s "$file" ] && return 0
+  .venv/bin/dapper bench train --preset fast --task "$task" --seed "$seed" "$@" > "$file.tmp" && mv "$file.tmp" "$file"
+}
+
 for run in posture:0 posture:1 posture:2 trot_only:0 normal:0 crawl:0; do
   task=${run%%:*}; seed=${run##*:}
-  file="$out/fast_${task}_seed${seed}.json"
-  [ -s "$file" ] && continue
-  .venv/bin/dapper bench train --preset fast --task "$task" --seed "$seed" --video "$out/fast_${task}_seed${seed}.webm" \
-    > "$file.tmp" && mv "$file.tmp" "$file"
+  bench "$task" "$seed" "" --video "$out/fast_${task}_seed${seed}.webm"
 done
 for run in trot_only:0 trot_only:1 normal:0 crawl:0; do
   task=${run%%:*}; seed=${run##*:}
-  file="$out/fast_${task}_seed${seed}_j240.json"
-  [ -s "$file" ] && continue
-  .venv/bin/dapper bench train --preset fast --task "$task" --seed "$seed" --iterations 240 > "$file.tmp" && mv "$file.tmp" "$file"
+  bench "$task" "$seed" _j240 --iterations 240
 done

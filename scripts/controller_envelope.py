@@ -70,7 +70,9 @@ def touchdown_lateness(height: float, cycle: float, overrides: dict[str, float],
     """
     action = np.broadcast_to(_action(height, cycle), (CFG.eval_episodes, N_GAIT_ACTIONS))
     late: list[list[float]] = [[] for _ in LEGS]
-    with QuadrupedEnv(CFG.eval_episodes, seed=seed, gait_overrides=overrides) as env:
+    with QuadrupedEnv(
+        CFG.eval_episodes, CFG.action_space, CFG.episode_length, seed=seed, gait_overrides=overrides
+    ) as env:
         env.reset()
         contact = np.ones((CFG.eval_episodes, 4), dtype=bool)
         for t in range(CFG.episode_length):
