@@ -6,6 +6,8 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 
 def _dapper(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "trainer.cli", *args], capture_output=True, text=True, timeout=600)
@@ -31,6 +33,48 @@ def test_bench_train_tiny_prints_one_json_object(tmp_path):
     assert out["features"]["body_height"] > 0 and out["env_steps"] > 0
     assert out["versions"]["mujoco"].startswith("4.") and set(out["versions"]) >= {"torch", "numpy"}
     assert video.stat().st_size > 1000
+
+
+def test_bench_precision_writes_both_files_with_every_field_and_resumes(tmp_path):
+    args = ("bench", "precision", "--preset", "tiny", "--tasks", "posture", "--seeds", "0", "--out", str(tmp_path))
+    proc = _dapper(*args)
+    assert proc.returncode == 0, proc.stderr
+    saved = json.loads((tmp_path / "precision.json").read_text())
+    (run,) = saved["runs"]
+    assert set(run) == {
+        "task",
+        "seed",
+        "preset",
+        "learner",
+        "iterations",
+        "d_pref",
+        "feature_errors",
+        "features",
+        "constraint_satisfaction",
+        "fall_rate",
+        "wall_s",
+        "env_steps_per_s",
+        "raw_rollout_steps_per_s",
+        "throughput_ratio",
+        "versions",
+    }
+    assert set(run["feature_errors"]) == {"body_height", "body_incline"}
+    assert run["feature_errors"]["body_height"] == pytest.approx(abs(run["features"]["body_height"] - 45.0), abs=1e-3)
+    summary = saved["summary"]["posture"]
+    assert summary["d_pref_median"] == summary["d_pref_worst"] == pytest.approx(run["d_pref"], abs=1e-4)
+    assert summary["targets_met"] == (
+        summary["d_pref_median"] <= 0.005
+        and summary["d_pref_worst"] <= 0.01
+        and summary["constraint_satisfaction_worst"] >= 0.9
+        and summary["fall_rate_worst"] <= 0.02
+    )
+    table = (tmp_path / "precision.md").read_text()
+    assert "| posture | 1 |" in table and "| posture | 0 | command | 4 |" in table
+    assert json.loads(proc.stdout)["summary"]["posture"]["seeds"] == [0]
+    again = _dapper(*args)  # the run is in the file already: nothing is trained again
+    assert again.returncode == 0 and json.loads((tmp_path / "precision.json").read_text())["runs"] == [run]
+    bad = _dapper("bench", "precision", "--tasks", "posture,gallop", "--out", str(tmp_path))
+    assert bad.returncode == 2 and "gallop" in bad.stderr and "Traceback" not in bad.stderr
 
 
 def test_bad_task_and_preset_are_clear_errors():

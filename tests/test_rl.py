@@ -69,7 +69,7 @@ def test_short_training_run_improves_its_return_and_checkpoint_round_trips(tmp_p
     # 128 robots for 24 iterations (about 10 s). The multipliers are held at zero so that the return is the
     # task reward the policy optimises. Episode clocks are staggered but every robot starts walking at once,
     # so only after the first 128 steps (four iterations) does each iteration mix all parts of an episode.
-    cfg = get_preset("fast", num_envs=128, num_iterations=24, lambda_lr=0.0, nthread=2)
+    cfg = get_preset("fast", learner="ppo", num_envs=128, num_iterations=24, lambda_lr=0.0, nthread=2)
     result = train_policy(cfg, FeatureTargetReward(get_task("crawl")), seed=0)
     rewards = [h["task_reward"] for h in result.history]
     assert np.mean(rewards[-4:]) > np.mean(rewards[4:8]) + 0.02
@@ -98,16 +98,18 @@ def test_training_episodes_start_staggered_over_the_episode_length(tiny_cfg):
         env.close()
 
 
-def test_training_is_reproducible_under_a_seed(tiny_cfg):
-    cfg = replace(tiny_cfg, num_iterations=2)
+@pytest.mark.parametrize("learner", ["command", "ppo"])
+def test_training_is_reproducible_under_a_seed(tiny_cfg, learner):
+    cfg = replace(tiny_cfg, num_iterations=2, learner=learner)
     reward = FeatureTargetReward(get_task("posture"))
     a, b = train_policy(cfg, reward, seed=7), train_policy(cfg, reward, seed=7)
     obs = np.random.default_rng(1).normal(size=(4, a.policy.meta["num_obs"]))
     assert np.array_equal(a.policy(obs), b.policy(obs))
 
 
-def test_a_fresh_policy_starts_at_its_initial_command(tiny_cfg):
-    cfg = replace(tiny_cfg, num_iterations=0)
+@pytest.mark.parametrize("learner", ["command", "ppo"])
+def test_a_fresh_policy_starts_at_its_initial_command(tiny_cfg, learner):
+    cfg = replace(tiny_cfg, num_iterations=0, learner=learner)
     reward = FeatureTargetReward(get_task("posture"))
     crouch = np.zeros(22)
     crouch[0] = -0.6  # body height command: 52 cm at 0, 25 cm at -1

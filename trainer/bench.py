@@ -1,7 +1,9 @@
-"""`dapper bench train`: train one policy from scratch on a stand-in reward and print what it cost and reached."""
+"""`dapper bench train` and `dapper bench precision`: policies trained from scratch on the perfect reward (the
+stand-in -d_pref), what they cost and how close to f* they land."""
 
 from __future__ import annotations
 
+import json
 import time
 from importlib.metadata import version
 from pathlib import Path
@@ -9,7 +11,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from trainer.features.tasks import get_task
+from trainer.features.tasks import FEATURES, get_task
 from trainer.render.video import render_clip
 from trainer.rl.config import LagrangianPPOConfig, get_preset
 from trainer.rl.evaluate import evaluate_policy, generate_trajectories
@@ -82,3 +84,153 @@ def bench_train(
         render_clip(roll.qpos[0, : roll.length[0]], video)
         out["video"] = str(video)
     return out
+
+
+PRECISION_TARGETS = {"d_pref_median": 0.005, "d_pref_worst": 0.01, "constraint_satisfaction": 0.9, "fall_rate": 0.02}
+"""The precise learner's targets on every task (the paper's DAPPER reaches d_pref 0.005, Table GPT)."""
+RUN_FIELDS = (
+    "task",
+    "seed",
+    "preset",
+    "learner",
+    "iterations",
+    "d_pref",
+    "feature_errors",
+    "features",
+    "constraint_satisfaction",
+    "fall_rate",
+    "wall_s",
+    "env_steps_per_s",
+    "raw_rollout_steps_per_s",
+    "throughput_ratio",
+    "versions",
+)
+
+
+def precision_run(preset: str, task_name: str, seed: int, iterations: int | None = None) -> dict:
+    """One `bench train` run reduced to what the precision table needs, with each feature's error to f*."""
+    out = bench_train(preset, task_name, seed, iterations=iterations)
+    task = get_task(task_name)
+    out["feature_errors"] = {n: round(abs(out["features"][n] - task.targets[n]), 4) for n in task.feature_names}
+    out["learner"] = get_preset(preset).learner
+    return {k: out[k] for k in RUN_FIELDS}
+
+
+def precision_summary(runs: list[dict]) -> dict[str, dict]:
+    """Per task: d_pref median and worst, each feature's median and worst error, the worst satisfaction and fall
+    rate, the median wall and throughputs, and whether the targets are met."""
+    summary: dict[str, dict] = {}
+    for task in dict.fromkeys(r["task"] for r in runs):
+        rows = [r for r in runs if r["task"] == task]
+        d = np.array([r["d_pref"] for r in rows])
+        errors = {n: [r["feature_errors"][n] for r in rows] for n in rows[0]["feature_errors"]}
+        s = {
+            "seeds": [r["seed"] for r in rows],
+            "d_pref_median": round(float(np.median(d)), 4),
+            "d_pref_worst": round(float(d.max()), 4),
+            "feature_error_median": {n: round(float(np.median(e)), 3) for n, e in errors.items()},
+            "feature_error_worst": {n: round(float(np.max(e)), 3) for n, e in errors.items()},
+            "constraint_satisfaction_worst": min(r["constraint_satisfaction"] for r in rows),
+            "fall_rate_worst": max(r["fall_rate"] for r in rows),
+            "wall_s_median": round(float(np.median([r["wall_s"] for r in rows])), 1),
+            "env_steps_per_s_median": round(float(np.median([r["env_steps_per_s"] for r in rows])), 0),
+            "raw_rollout_steps_per_s_median": round(float(np.median([r["raw_rollout_steps_per_s"] for r in rows])), 0),
+        }
+        s["targets_met"] = bool(
+            s["d_pref_median"] <= PRECISION_TARGETS["d_pref_median"]
+            and s["d_pref_worst"] <= PRECISION_TARGETS["d_pref_worst"]
+            and s["constraint_satisfaction_worst"] >= PRECISION_TARGETS["constraint_satisfaction"]
+            and s["fall_rate_worst"] <= PRECISION_TARGETS["fall_rate"]
+        )
+        summary[task] = s
+    return summary
+
+
+_UNITS = {f.name: f.unit for f in FEATURES}
+
+
+def precision_markdown(runs: list[dict], summary: dict[str, dict]) -> str:
+    """The summary table, one row per task, and the runs, one row per task and seed."""
+    lines = [
+        "# Precision with the perfect reward",
+        "",
+        "Written by `dapper bench precision`; targets: d_pref median <= {d_pref_median}, worst <= {d_pref_worst}, "
+        "constraint satisfaction >= {constraint_satisfaction}, falls <= {fall_rate} on every run.".format(
+            **PRECISION_TARGETS
+        ),
+        "",
+        "| task | seeds | d_pref median | d_pref worst | feature errors, median (worst) | satisfaction worst | "
+        "falls worst | wall_s median | env steps/s | raw steps/s | targets |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for task, s in summary.items():
+        errors = ", ".join(
+            f"{n} {s['feature_error_median'][n]} ({s['feature_error_worst'][n]}) {_UNITS[n]}"
+            for n in s["feature_error_median"]
+        )
+        lines.append(
+            f"| {task} | {len(s['seeds'])} | {s['d_pref_median']:.4f} | {s['d_pref_worst']:.4f} | {errors} | "
+            f"{s['constraint_satisfaction_worst']:.2f} | {s['fall_rate_worst']:.2f} | {s['wall_s_median']} | "
+            f"{s['env_steps_per_s_median']:.0f} | {s['raw_rollout_steps_per_s_median']:.0f} | "
+            f"{'met' if s['targets_met'] else 'not met'} |"
+        )
+    lines += [
+        "",
+        "| task | seed | learner | J | d_pref | features | satisfaction | falls | wall_s | env steps/s | "
+        "raw steps/s | ratio |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in runs:
+        features = ", ".join(f"{r['features'][n]}" for n in r["feature_errors"])
+        lines.append(
+            f"| {r['task']} | {r['seed']} | {r['learner']} | {r['iterations']} | {r['d_pref']:.4f} | {features} | "
+            f"{r['constraint_satisfaction']:.2f} | {r['fall_rate']:.2f} | {r['wall_s']} | {r['env_steps_per_s']:.0f} | "
+            f"{r['raw_rollout_steps_per_s']:.0f} | {r['throughput_ratio']:.2f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def bench_precision(
+    preset: str, tasks: list[str], seeds: list[int], out_dir: Path, iterations: int | None = None
+) -> dict:
+    """Every task x seed on the perfect reward; ``precision.json`` and ``precision.md`` in ``out_dir``.
+
+    Runs already in ``precision.json`` (same task, seed, preset and iterations) are kept, so an interrupted
+    benchmark resumes; the files are rewritten after every run.
+    """
+    for name in tasks:
+        get_task(name)
+    get_preset(preset)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path = out_dir / "precision.json"
+    runs: list[dict] = json.loads(path.read_text())["runs"] if path.exists() else []
+    wanted = get_preset(preset, num_iterations=iterations).num_iterations
+
+    def done(task: str, seed: int) -> bool:
+        return any((r["task"], r["seed"], r["preset"], r["iterations"]) == (task, seed, preset, wanted) for r in runs)
+
+    names = [get_task(t).name for t in tasks]
+    todo = [(t, s) for t in names for s in seeds if not done(t, s)]
+    for task, seed in tqdm(todo, desc="bench precision", unit="run"):
+        runs.append(precision_run(preset, task, seed, iterations))
+        summary = _write_precision(runs, names, seeds, preset, wanted, out_dir)
+    summary = _write_precision(runs, names, seeds, preset, wanted, out_dir)
+    return {"summary": summary, "files": [str(path), str(out_dir / "precision.md")]}
+
+
+def _write_precision(
+    runs: list[dict], tasks: list[str], seeds: list[int], preset: str, iterations: int, out_dir: Path
+) -> dict[str, dict]:
+    """Rewrite both files: every run kept, the summary over this call's tasks, seeds, preset and iterations."""
+    runs.sort(key=lambda r: (r["preset"], r["iterations"], r["task"], r["seed"]))
+    chosen = [
+        r
+        for r in runs
+        if r["task"] in tasks and r["seed"] in seeds and (r["preset"], r["iterations"]) == (preset, iterations)
+    ]
+    summary = precision_summary(sorted(chosen, key=lambda r: (tasks.index(r["task"]), r["seed"])))
+    payload = {"preset": preset, "iterations": iterations, "targets": PRECISION_TARGETS, "summary": summary}
+    payload["runs"] = runs
+    (out_dir / "precision.json").write_text(json.dumps(payload, indent=2) + "\n")
+    (out_dir / "precision.md").write_text(precision_markdown(runs, summary))
+    return summary

@@ -43,7 +43,12 @@ def _experiment_args(p: argparse.ArgumentParser, many: bool) -> None:
         help="start each from-scratch policy at a random command within +-this on the task's features "
         "(default 0.5; 0: the controller's neutral gait)",
     )
-    p.add_argument("--ppo-iterations", type=int, default=None, help="override J, the PPO iterations per policy")
+    p.add_argument(
+        "--ppo-iterations",
+        type=int,
+        default=None,
+        help="override J, the iterations per policy (PPO updates, or CMA-ES generations for the command learner)",
+    )
     p.add_argument("--out", type=Path, required=True)
     if many:
         p.add_argument("--methods", default="dapper,baseline,dapper-no-rd", help="comma-separated")
@@ -66,8 +71,23 @@ def build_parser() -> tuple[argparse.ArgumentParser, argparse._SubParsersAction]
     train.add_argument("--preset", default="fast", choices=list(PRESETS))
     train.add_argument("--task", default="posture", choices=list(TASKS))
     train.add_argument("--seed", type=int, default=0)
-    train.add_argument("--iterations", type=int, default=None, help="override the preset's PPO iterations")
+    train.add_argument("--iterations", type=int, default=None, help="override the preset's iterations per policy")
     train.add_argument("--video", type=Path, default=None, help="also render an evaluation episode to this .webm")
+    precision = bench_sub.add_parser(
+        "precision", help="tasks x seeds on the perfect reward; writes precision.json and precision.md (resumes)"
+    )
+    precision.add_argument("--preset", default="fast", choices=list(PRESETS))
+    precision.add_argument("--tasks", default=",".join(TASKS), help="comma-separated (default: all four)")
+    precision.add_argument("--seeds", default="0,1,2,3,4", help="comma-separated (default 0-4)")
+    precision.add_argument("--iterations", type=int, default=None, help="override the preset's iterations per policy")
+    precision.add_argument("--out", type=Path, default=Path("docs/benchmarks"), help="default docs/benchmarks")
+    env = bench_sub.add_parser(
+        "envelope", help="the gait controller's reach per feature; writes envelope.json, .md and .png"
+    )
+    env.add_argument("--preset", default="fast", choices=list(PRESETS))
+    env.add_argument("--episodes", type=int, default=64, help="episodes per commanded value (default 64)")
+    env.add_argument("--seed", type=int, default=1)
+    env.add_argument("--out", type=Path, default=Path("docs/benchmarks"), help="default docs/benchmarks")
     run = sub.add_parser("run", help="one experiment with a scripted annotator; rerun with the same --out resumes")
     _experiment_args(run, many=False)
     sweep = sub.add_parser("sweep", help="methods x thresholds x seeds, each a resumable run under --out")
@@ -133,11 +153,17 @@ def _sweep(args: argparse.Namespace) -> list[dict]:
     base = _config(args)
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     thresholds = [t.strip() for t in args.thresholds.split(",") if t.strip()]
+    return run_sweep(sweep_specs(base, methods, thresholds, _seeds(args.seeds), args.out), args.jobs)
+
+
+def _seeds(text: str) -> list[int]:
     try:
-        seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
+        seeds = [int(s) for s in text.split(",") if s.strip()]
     except ValueError:
-        raise ValueError(f"--seeds must be comma-separated integers, got {args.seeds!r}") from None
-    return run_sweep(sweep_specs(base, methods, thresholds, seeds, args.out), args.jobs)
+        raise ValueError(f"--seeds must be comma-separated integers, got {text!r}") from None
+    if not seeds:
+        raise ValueError("--seeds names no seed")
+    return seeds
 
 
 def run_command(args: argparse.Namespace) -> None:
@@ -148,6 +174,17 @@ def run_command(args: argparse.Namespace) -> None:
         from trainer.bench import bench_train
 
         print(json.dumps(bench_train(args.preset, args.task, args.seed, args.video, args.iterations), indent=2))
+    elif args.command == "bench" and args.bench == "precision":
+        from trainer.bench import bench_precision
+
+        tasks = [t.strip() for t in args.tasks.split(",") if t.strip()]
+        print(json.dumps(bench_precision(args.preset, tasks, _seeds(args.seeds), args.out, args.iterations), indent=2))
+    elif args.command == "bench" and args.bench == "envelope":
+        if args.episodes < 1:
+            raise ValueError(f"--episodes must be at least 1, got {args.episodes}")
+        from trainer.envelope import bench_envelope
+
+        print(json.dumps(bench_envelope(args.preset, args.out, args.episodes, args.seed), indent=2))
     elif args.command == "run":
         print(json.dumps(_run(args), indent=2))
     elif args.command == "sweep":

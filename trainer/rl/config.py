@@ -12,14 +12,17 @@ class LagrangianPPOConfig:
     preset: str = "fast"
     action_space: str = "gait"
     """"gait": the policy modulates the gait controller (``trainer.sim.gait``); "joint": raw joint targets."""
+    learner: str = "command"
+    """"command": one gait command held per episode, searched by CMA-ES (``trainer.rl.command``); "ppo":
+    Lagrangian PPO on a state-dependent MLP (the only choice for the joint action space)."""
     num_envs: int = 256
     """E, parallel environments."""
     episode_length: int = 128
     """T, steps per episode (2.56 s at 50 Hz)."""
     num_steps_per_env: int = 32
     """Rollout length per PPO iteration and environment."""
-    num_iterations: int = 80
-    """J, PPO iterations per policy."""
+    num_iterations: int = 45
+    """J, iterations per policy: PPO updates, or CMA-ES generations of one episode per environment."""
     hidden_dims: tuple[int, ...] = (128, 64, 32)
     """Actor and critic MLP sizes (legged_gym's flat ANYmal uses [128, 64, 32])."""
     init_std: float = 0.3
@@ -48,10 +51,19 @@ class LagrangianPPOConfig:
     alive_bonus: float = 1.0
     """Added to every step's reward so that a reward of the form -distance never makes falling attractive."""
     fall_penalty: float = 10.0
+    excess_penalty: float = 1.0
+    """Command search: price of each step an episode spends beyond a constraint's budget d, in units of the
+    per-step reward (PPO prices violations with the Lagrange multipliers instead)."""
     eval_episodes: int = 64
     nthread: int | None = None
     """Physics threads; None uses every core."""
     torch_threads: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.learner not in ("command", "ppo"):
+            raise ValueError(f"unknown learner {self.learner!r}; choose one of: command, ppo")
+        if self.learner == "command" and self.action_space != "gait":
+            raise ValueError("the command learner drives the gait controller: use action_space 'gait' or learner 'ppo'")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -71,6 +83,7 @@ PRESETS: dict[str, LagrangianPPOConfig] = {
     "paper": LagrangianPPOConfig(
         preset="paper",
         action_space="joint",
+        learner="ppo",
         num_envs=128,
         num_steps_per_env=128,
         num_iterations=300,

@@ -53,11 +53,15 @@ def generate_trajectories(
     """Roll out ``episodes`` episodes of ``policy`` in parallel, one per environment.
 
     The policy acts deterministically (its mean) unless ``action_std`` gives Gaussian action noise, as in the
-    stochastic policy that collected its training data. ``gait_overrides`` change gait-controller gains
+    stochastic policy that collected its training data: drawn every step for a PPO policy, once per episode for
+    a command policy (``meta["learner"] == "command"``), whose search holds each sample for an episode.
+    ``gait_overrides`` change gait-controller gains
     (``QuadrupedEnv``), for studies of the controller itself.
     """
     length = episode_length or cfg.episode_length
     noise = np.random.default_rng(seed)
+    hold = policy.meta.get("learner") == "command"
+    draw: np.ndarray | None = None
     with QuadrupedEnv(
         episodes, cfg.action_space, length, seed=seed, nthread=cfg.nthread, gait_overrides=gait_overrides
     ) as env:
@@ -74,7 +78,9 @@ def generate_trajectories(
             # Read the state before the step resets finished episodes: the replay must show the fall.
             action = policy(obs)
             if action_std is not None:
-                action = action + noise.normal(0.0, 1.0, action.shape) * np.asarray(action_std)
+                if draw is None or not hold:
+                    draw = noise.normal(0.0, 1.0, action.shape)
+                action = action + draw * np.asarray(action_std)
             batch = env.step(action)
             obs = batch.obs
             features[running, t] = batch.features[running]

@@ -1,4 +1,5 @@
-"""Train one policy from scratch with Lagrangian PPO (rsl_rl's PPO plus our multipliers and reward contract).
+"""Train one policy from scratch: Lagrangian PPO (rsl_rl's PPO plus our multipliers and reward contract), or
+the command search of ``trainer.rl.command``, as the configuration's ``learner`` says.
 
 rsl_rl's ``OnPolicyRunner.learn`` has no hook between rollout and update, where the dual step of the Lagrange
 multipliers belongs, so this module runs the same loop itself with rsl_rl's ``PPO`` (act, process_env_step,
@@ -10,42 +11,20 @@ from __future__ import annotations
 import contextlib
 import copy
 import io
-import random
 import time
-from collections.abc import Callable
-from dataclasses import dataclass, field
 
 import numpy as np
 import torch
 from rsl_rl.algorithms import PPO
 
+from trainer.rl.command import train_command
 from trainer.rl.config import LagrangianPPOConfig
 from trainer.rl.constraints import CONSTRAINT_NAMES
 from trainer.rl.policy import Policy
+from trainer.rl.result import ProgressFn, TrainResult, seed_everything
 from trainer.rl.rewards import RewardFn
 from trainer.rl.vec_env import OBS_GROUPS, ConstrainedVecEnv
 from trainer.sim.env import QuadrupedEnv
-
-ProgressFn = Callable[[int, int, dict], None]
-"""Called after every PPO iteration with (iteration, total iterations, that iteration's statistics)."""
-
-
-@dataclass
-class TrainResult:
-    policy: Policy
-    env_steps: int
-    wall_s: float
-    history: list[dict] = field(default_factory=list)
-    """Per-iteration statistics: reward, episode costs, multipliers, fall rate, losses, seconds."""
-    state: dict = field(default_factory=dict)
-    """Everything needed to continue this training later (``train_policy(..., resume=state)``): actor, critic,
-    optimiser and Lagrange multipliers; ``torch.save``-able."""
-
-
-def seed_everything(seed: int) -> None:
-    random.seed(seed)
-    np.random.seed(seed)
-    torch.manual_seed(seed)
 
 
 def _rsl_cfg(cfg: LagrangianPPOConfig) -> dict:
@@ -93,9 +72,21 @@ def train_policy(
 
     With ``resume`` (a previous result's ``state``) training continues from that policy instead: the PbRL
     baseline keeps one policy across reward updates. The environments are fresh either way.
-    ``initial_action`` is the fresh policy's starting mean action (its last layer's bias; default 0, the
-    controller's nominal gait).
+    ``initial_action`` is the fresh policy's starting mean action (default 0, the controller's nominal gait).
     """
+    if cfg.learner == "command":
+        return train_command(cfg, reward_fn, seed, progress, resume, initial_action)
+    return _train_ppo(cfg, reward_fn, seed, progress, resume, initial_action)
+
+
+def _train_ppo(
+    cfg: LagrangianPPOConfig,
+    reward_fn: RewardFn,
+    seed: int,
+    progress: ProgressFn | None,
+    resume: dict | None,
+    initial_action: np.ndarray | None,
+) -> TrainResult:
     start = time.perf_counter()
     seed_everything(seed)
     if cfg.torch_threads:

@@ -1,0 +1,148 @@
+"""Command search: a from-scratch gait policy as one gait command held for the episode, found by CMA-ES.
+
+Why: the paper's features are trajectory means of quantities the gait controller already tracks (body height,
+incline, gait cycle, phase offsets), so what a policy has to learn is *which* command to hold, to a precision of a
+few millimetres and a fraction of a degree. PPO's Gaussian noise, drawn afresh every 20 ms, averages out over a
+stride and spends the velocity budgets while the policy learns to walk under it; its final mean stopped 1 cm
+and more from the target (docs/benchmarks.md). Here every environment holds one sampled command for its whole
+episode (exploration in parameter space, as in evolution strategies), the episode's return under the caller's
+per-step reward ranks the samples, and CMA-ES (Hansen's ``cma`` package) moves the command distribution. The
+controller in the environment does all the feedback; the policy is state-independent.
+
+The constraints enter as an exact penalty on each episode's excess over the budget d: an episode within every
+budget pays nothing, one that spends k steps too many on a constraint pays ``excess_penalty * k / T``. A
+Lagrangian on the mean cost (as in PPO) charged the population's exploration costs to the mean command and
+pulled it off target while the mean itself was within budget.
+"""
+
+from __future__ import annotations
+
+import time
+
+import cma
+import numpy as np
+
+from trainer.rl.config import LagrangianPPOConfig
+from trainer.rl.constraints import CONSTRAINT_NAMES, step_costs
+from trainer.rl.policy import Policy
+from trainer.rl.result import ProgressFn, TrainResult, seed_everything
+from trainer.rl.rewards import RewardFn
+from trainer.sim.env import QuadrupedEnv
+from trainer.sim.gait import N_COMMANDS
+
+
+def _cma_seed(seed: int) -> int:
+    """pycma takes 0 (and None) to mean "seed from the clock"; map every seed to a positive 31-bit one."""
+    return seed % (2**31 - 2) + 1
+
+
+def train_command(
+    cfg: LagrangianPPOConfig,
+    reward_fn: RewardFn,
+    seed: int,
+    progress: ProgressFn | None = None,
+    resume: dict | None = None,
+    initial_action: np.ndarray | None = None,
+) -> TrainResult:
+    """A command policy searched from scratch (``initial_action``'s commands, default the nominal gait).
+
+    With ``resume`` (a previous result's ``state``) the search continues from that distribution instead, for
+    the PbRL baseline that keeps one policy across reward updates.
+    """
+    start = time.perf_counter()
+    seed_everything(seed)
+    env = QuadrupedEnv(cfg.num_envs, cfg.action_space, cfg.episode_length, seed=seed, nthread=cfg.nthread)
+    try:
+        if resume is not None:
+            es = resume["es"]
+        else:
+            x0 = np.zeros(N_COMMANDS) if initial_action is None else np.clip(initial_action[:N_COMMANDS], -0.9, 0.9)
+            options = {
+                "popsize": cfg.num_envs,
+                "seed": _cma_seed(seed),
+                "bounds": [-1.0, 1.0],
+                "CMA_stds": env.exploration[:N_COMMANDS].tolist(),
+                "verbose": -9,
+                "verb_log": 0,
+                "verb_disp": 0,
+                "tolfun": 0.0,
+                "tolx": 0.0,
+                "tolflatfitness": np.inf,
+                "tolstagnation": np.inf,
+            }
+            es = cma.CMAEvolutionStrategy(x0, cfg.init_std, options)
+        history: list[dict] = []
+        env_steps = 0
+        for it in range(cfg.num_iterations):
+            t0 = time.perf_counter()
+            commands = np.asarray(es.ask())
+            fitness, stats = _episodes(env, cfg, reward_fn, commands)
+            t1 = time.perf_counter()
+            es.tell(list(commands), (-fitness).tolist())
+            env_steps += cfg.num_envs * cfg.episode_length
+            stats.update(iteration=it, rollout_s=t1 - t0, update_s=time.perf_counter() - t1)
+            history.append(stats)
+            if progress is not None:
+                progress(it + 1, cfg.num_iterations, stats)
+        action = np.zeros(env.num_actions)
+        action[:N_COMMANDS] = es.result.xfavorite
+        spread = np.zeros(env.num_actions)
+        spread[:N_COMMANDS] = es.result.stds
+        meta = {
+            "config": cfg.to_dict(),
+            "seed": seed,
+            "num_obs": env.num_obs,
+            "num_actions": env.num_actions,
+            "learner": "command",
+            "action_std": spread.tolist(),
+        }
+        policy = Policy.constant(action, meta)
+        return TrainResult(policy, env_steps, time.perf_counter() - start, history, {"es": es})
+    finally:
+        env.close()
+
+
+def episode_fitness(total: np.ndarray, costs: np.ndarray, cfg: LagrangianPPOConfig) -> np.ndarray:
+    """Mean per-step reward of each episode (``total`` summed over its steps, (N,)) less the exact penalty on
+    each constraint's episode cost (N, 4) beyond the budget d."""
+    excess = np.maximum(costs - cfg.cost_limit, 0.0)
+    return (total - cfg.excess_penalty * excess.sum(axis=1)) / cfg.episode_length
+
+
+def _episodes(
+    env: QuadrupedEnv, cfg: LagrangianPPOConfig, reward_fn: RewardFn, commands: np.ndarray
+) -> tuple[np.ndarray, dict]:
+    """One episode per environment holding its row of ``commands``; returns each episode's fitness and stats.
+
+    Fitness (``episode_fitness``) counts the caller's reward plus the alive bonus, minus the fall penalty.
+    """
+    n, length = cfg.num_envs, cfg.episode_length
+    action = np.zeros((n, env.num_actions))
+    action[:, :N_COMMANDS] = commands
+    env.reset()
+    task_return = np.zeros(n)
+    total = np.zeros(n)
+    costs = np.zeros((n, len(CONSTRAINT_NAMES)))
+    running = np.ones(n, dtype=bool)
+    fell = np.zeros(n, dtype=bool)
+    for _ in range(length):
+        batch = env.step(action)
+        reward = np.asarray(reward_fn(batch), dtype=np.float64)
+        task_return += np.where(running, reward, 0.0)
+        total += np.where(running, reward + cfg.alive_bonus - cfg.fall_penalty * batch.fell, 0.0)
+        costs += np.where(running[:, None], step_costs(batch, length), 0.0)
+        fell |= batch.fell & running
+        running &= ~batch.done
+        if not running.any():
+            break
+    fitness = episode_fitness(total, costs, cfg)
+    within = (costs <= cfg.cost_limit).all(axis=1) & ~fell
+    stats = {
+        "reward": float(fitness.mean()),
+        "task_reward": float(task_return.mean() / length),
+        "fall_rate_per_episode": float(fell.mean()),
+        "within_budgets": float(within.mean()),
+        "episode_costs": dict(zip(CONSTRAINT_NAMES, costs.mean(axis=0).round(3).tolist(), strict=True)),
+        "lambdas": dict.fromkeys(CONSTRAINT_NAMES, cfg.excess_penalty),
+    }
+    return fitness, stats
