@@ -56,8 +56,10 @@ def test_bench_precision_writes_both_files_with_every_field_and_resumes(tmp_path
         "env_steps_per_s",
         "raw_rollout_steps_per_s",
         "throughput_ratio",
+        "command",
         "versions",
     }
+    assert len(run["command"]) == 10
     assert set(run["feature_errors"]) == {"body_height", "body_incline"}
     assert run["feature_errors"]["body_height"] == pytest.approx(abs(run["features"]["body_height"] - 45.0), abs=1e-3)
     summary = saved["summary"]["posture"]

@@ -17,12 +17,12 @@ from trainer.rl.runner import train_policy
 
 
 def test_only_the_excess_over_each_budget_is_charged():
-    cfg = get_preset("tiny", excess_penalty=0.5)  # budget d = 10 steps, episodes of 64 steps
+    cfg = get_preset("tiny", excess_penalty=0.5, violation_penalty=0.1)  # d = 10 steps, episodes of 64 steps
     total = np.array([64.0, 64.0, 64.0])
     costs = np.array([[10.0, 0.0, 3.0, 0.0], [12.0, 0.0, 14.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
     fitness = episode_fitness(total, costs, cfg)
-    # within budget: no charge; 2 + 4 steps over: 0.5 * 6 = 3; one collision with budget 10 is within it
-    assert fitness == pytest.approx([1.0, (64.0 - 3.0) / 64.0, 1.0])
+    # within budget: no charge; 2 + 4 steps over: 0.5 * 6 = 3 and the fixed 0.1; one collision is within d = 10
+    assert fitness == pytest.approx([1.0, (64.0 - 3.0) / 64.0 - 0.1, 1.0])
 
 
 def test_a_short_search_moves_the_command_to_the_target_height():

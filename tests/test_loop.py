@@ -72,6 +72,9 @@ def test_every_method_runs_two_iterations(method, tmp_path):
         assert all(q["policy_x"] == q["policy_i"] and q["episode_x"] != q["episode_i"] for q in queries)
     for it in iterations:
         assert (tmp_path / "policies" / f"{it['policy_id']}.pt").exists()
+    # Only methods that go on training one policy keep a training state; a from-scratch policy has none to load.
+    kept = sorted(p.name for p in tmp_path.rglob("*.state.pt"))
+    assert kept == ([] if METHODS[method].from_scratch else ["it-0001.state.pt", "it-0002.state.pt"])
     for name in ("iterations.jsonl", "queries.jsonl"):  # strict JSON: browsers and PostgreSQL refuse NaN
         text = (tmp_path / name).read_text()
         assert all(bad not in text for bad in ("NaN", "Infinity")), name

@@ -15,9 +15,11 @@ from trainer.features.tasks import FEATURES, get_task
 from trainer.render.video import render_clip
 from trainer.rl.config import LagrangianPPOConfig, get_preset
 from trainer.rl.evaluate import evaluate_policy, generate_trajectories
+from trainer.rl.policy import Policy
 from trainer.rl.rewards import FeatureTargetReward
 from trainer.rl.runner import train_policy
 from trainer.sim.env import QuadrupedEnv
+from trainer.sim.gait import N_COMMANDS
 
 LIBRARIES = ("mujoco", "torch", "numpy", "rsl-rl-lib")
 """Whose floating point a policy's course depends on: the same seed and code trained posture seed 0 to d_pref
@@ -41,6 +43,13 @@ def raw_rollout_rate(cfg: LagrangianPPOConfig, seconds: float = 6.0) -> tuple[fl
                 n += 1
             rates.append(n * env.num_envs / (time.perf_counter() - t0))
     return rates[0], rates[1]
+
+
+def _held_command(policy: Policy) -> list[float] | None:
+    """The gait command a command policy holds (None for a state-dependent policy)."""
+    if policy.meta.get("learner") != "command":
+        return None
+    return np.round(policy(np.zeros((1, policy.meta["num_obs"])))[0, :N_COMMANDS], 4).tolist()
 
 
 def bench_train(
@@ -77,6 +86,7 @@ def bench_train(
         ),
         **evaluation.to_dict(),
         "final_lambdas": result.history[-1]["lambdas"],
+        "command": _held_command(result.policy),
         "versions": {name: version(name) for name in LIBRARIES},
     }
     if video is not None:
@@ -103,6 +113,7 @@ RUN_FIELDS = (
     "env_steps_per_s",
     "raw_rollout_steps_per_s",
     "throughput_ratio",
+    "command",
     "versions",
 )
 

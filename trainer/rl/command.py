@@ -10,9 +10,11 @@ per-step reward ranks the samples, and CMA-ES (Hansen's ``cma`` package) moves t
 controller in the environment does all the feedback; the policy is state-independent.
 
 The constraints enter as an exact penalty on each episode's excess over the budget d: an episode within every
-budget pays nothing, one that spends k steps too many on a constraint pays ``excess_penalty * k / T``. A
-Lagrangian on the mean cost (as in PPO) charged the population's exploration costs to the mean command and
-pulled it off target while the mean itself was within budget.
+budget pays nothing, one that spends k steps too many on a constraint pays ``excess_penalty * k / T`` plus a
+fixed ``violation_penalty``. A Lagrangian on the mean cost (as in PPO) charged the population's exploration costs
+to the mean command and pulled it off target while the mean itself was within budget; without the fixed charge,
+episodes a step or two over budget cost almost nothing and the search settled where a quarter of them broke a
+budget.
 """
 
 from __future__ import annotations
@@ -104,9 +106,10 @@ def train_command(
 
 def episode_fitness(total: np.ndarray, costs: np.ndarray, cfg: LagrangianPPOConfig) -> np.ndarray:
     """Mean per-step reward of each episode (``total`` summed over its steps, (N,)) less the exact penalty on
-    each constraint's episode cost (N, 4) beyond the budget d."""
+    each constraint's episode cost (N, 4) beyond the budget d and a fixed charge if any budget broke."""
     excess = np.maximum(costs - cfg.cost_limit, 0.0)
-    return (total - cfg.excess_penalty * excess.sum(axis=1)) / cfg.episode_length
+    broke = (excess > 0).any(axis=1)
+    return (total - cfg.excess_penalty * excess.sum(axis=1)) / cfg.episode_length - cfg.violation_penalty * broke
 
 
 def _episodes(

@@ -54,6 +54,8 @@ class LagrangianPPOConfig:
     excess_penalty: float = 1.0
     """Command search: price of each step an episode spends beyond a constraint's budget d, in units of the
     per-step reward (PPO prices violations with the Lagrange multipliers instead)."""
+    violation_penalty: float = 0.02
+    """Command search: fixed charge of an episode that breaks any budget, in units of the per-step reward."""
     eval_episodes: int = 64
     nthread: int | None = None
     """Physics threads; None uses every core."""
