@@ -1,4 +1,4 @@
-"""What the gait controller alone reaches at fixed commands: the envelope a policy starts from.
+"""A study of the gait controller at a few fixed commands (`dapper bench envelope` has the full per-feature map).
 
 Each row holds one constant action (all other dimensions 0) for 64 episodes of 128 steps on each of two seeds
 and prints the features, the constraint budgets it spends, the share of episodes within every budget, and the
@@ -6,8 +6,8 @@ share of steps outside the forward-velocity margin per 16-step block, so one can
 transient (a crouch) or a steady state (a long cycle's sway), and d_pref of the features to the gait tasks'
 targets: the best a policy could do by holding one command. It also prints how late each foot lands on its
 clock (the clock's phase at touchdown, 0 = stance start), which is what moves the measured phase differences
-away from the commanded ones. Each command runs with the controller's defaults and with the inverted-pendulum
-compensation of ``GaitControllerConfig.pendulum_compensation`` at 0.5. Last, the neutral command under a
+away from the commanded ones. Each command runs with the controller's defaults and without the inverted-pendulum
+compensation of ``GaitControllerConfig.pendulum_compensation``. Last, the neutral command under a
 fresh fast-preset policy's exploration noise (all of it, then one group of action dimensions at a time): the
 constraint budgets a stochastic policy spends before it has learned anything.
 Usage: python scripts/controller_envelope.py
@@ -34,7 +34,7 @@ COMMANDS = [
     ("cycle 0.5 s", 0.0, 0.25),
     ("height 0.30 m", -0.815, 0.0),
 ]
-CONTROLLERS = [("defaults", {}), ("pendulum compensation 0.5", {"pendulum_compensation": 0.5})]
+CONTROLLERS = [("defaults", {}), ("no pendulum compensation", {"pendulum_compensation": 0.0})]
 CFG = get_preset("fast")
 GAIT_TASKS = ("trot_only", "normal", "crawl")
 LEGS = ("FL", "FR", "RL", "RR")

@@ -115,9 +115,9 @@ N_COMMANDS = 10
 N_GAIT_ACTIONS = N_COMMANDS + 12
 """The gait commands, then 4 x (x, y, z) foot residuals."""
 GAIT_EXPLORATION = np.array([1.0, 1.0, 0.7, 0.3, 0.3, 0.3, 0.7, 0.7, 0.7, 0.5] + [0.3] * 12)
-"""Relative exploration noise per action. The policy's Gaussian noise is drawn afresh every step, and a phase
-offset or foot residual that jitters by the noise of a body-height command shakes the gait apart: with equal
-noise the stochastic policy spent 124 of 128 steps outside the velocity margin."""
+"""Relative exploration noise per action (the command search's initial spread per command, PPO's initial noise).
+A phase offset or foot residual that moves as far as a body-height command shakes the gait apart: with equal
+per-step noise a PPO policy spent 124 of 128 steps outside the velocity margin."""
 
 
 def _piecewise(a: np.ndarray, lo_mid_hi: tuple[float, float, float]) -> np.ndarray:
