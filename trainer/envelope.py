@@ -137,7 +137,10 @@ def envelope_figure(rows: list[dict], path: Path) -> Path:
         y = np.array([r["achieved_mean"] for r in sel])
         err = np.array([r["achieved_std"] for r in sel])
         sat = np.array([r["constraint_satisfaction"] for r in sel])
-        ax.plot([spec.low, spec.high], [spec.low, spec.high], color="0.7", lw=1, ls="--", label="achieved = commanded")
+        ref = np.linspace(spec.low, spec.high, 101)
+        folded = spec.unit == "%" and spec.target == 0.0  # reported as the distance to 0 %: folded at 50 %
+        ref_y = np.minimum(ref, 100.0 - ref) if folded else ref
+        ax.plot(ref, ref_y, color="0.7", lw=1, ls="--", label="achieved = commanded")
         ax.errorbar(x, y, yerr=err, fmt="none", ecolor="0.4", lw=1)
         points = ax.scatter(x, y, c=sat, cmap="RdYlGn", vmin=0, vmax=1, s=45, edgecolors="k", zorder=3)
         ax.axhspan(spec.low, spec.high, color="tab:blue", alpha=0.05)
