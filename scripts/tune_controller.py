@@ -34,7 +34,6 @@ GAITS = {
 }
 """Commanded (body height [m], gait cycle [s]) of each scored gait."""
 ROBOTS = 64
-DEFAULTS = GaitControllerConfig(dt=0.02, mass=1.0, gravity=1.0, kp=1.0)
 # name -> (how the search coordinate x in [-1, 1] maps to the field); log2 factors of the default unless noted.
 SEARCH = {
     "speed_integral": 1.0,
@@ -57,7 +56,7 @@ SEARCH = {
 def overrides(x: np.ndarray) -> dict:
     """Controller fields for a search point (0 = the defaults)."""
     f = dict(zip(SEARCH, x, strict=True))
-    d = DEFAULTS
+    d = GaitControllerConfig  # the class holds the field defaults
 
     def scale(name: str, default: float) -> float:
         return float(default * 2.0 ** (SEARCH[name] * f[name]))
