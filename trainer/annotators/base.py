@@ -2,7 +2,7 @@
 
 Label convention, fixed everywhere: y = P(pi_x preferred over pi_i). y = 1 says the partner x (an archived
 policy, or the first of two episodes in the baseline) is better, y = 0 says the current policy i is better,
-y = 0.5 says "can't decide". A human's answers arrive through the database (issue 4) by the same two calls.
+y = 0.5 says "can't decide". A human's answers arrive through the database by the same two calls.
 """
 
 from __future__ import annotations

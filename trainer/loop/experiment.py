@@ -9,7 +9,7 @@ interrupted anywhere and started again with the same directory continues exactly
 Iteration 1 needs partners: the archive is seeded with ``seed_policies`` fixed gait commands spread over the
 controller's range on the task's features (a Latin hypercube, ``seed_commands``, unless ``seed_design`` says
 "uniform"; no training, only their rollouts are stored). Without a seeded archive the simulated annotator
-answered "can't decide" to everything and every run deadlocked (research/dapper_cartoon.md); a seeded archive
+answered "can't decide" to everything and every run deadlocked (in a feature-space model of the loop); a seeded archive
 also lets iteration 1 ask N distinct pairs.
 """
 
@@ -200,7 +200,7 @@ class Experiment:
     def _reward(self, i: int, reward_model: PreferenceRewardModel, discriminator: Discriminator) -> tuple[object, str]:
         diversity, kind = None, "none"
         if self.method.diversity == "discriminator":
-            if discriminator.trained:
+            if discriminator.trained and not (self.cfg.deadlock_breaker and self._stalled(i - 1)):
                 ids = self.archive.ids()
                 if len(ids) > self.cfg.rd_partners:
                     rng = np.random.default_rng(self._seed("rd-partners", i))
@@ -215,6 +215,11 @@ class Experiment:
             reward_model, diversity, self.cfg.beta, self.cfg.reward_scale, self.cfg.standardise_diversity
         )
         return reward, kind
+
+    def _stalled(self, j: int) -> bool:
+        """Whether iteration j asked queries and every answer was "can't decide" (and stalls are to be broken)."""
+        answers = [q["y"] for q in self.queries if q["iteration"] == j]
+        return self.cfg.break_stalls and bool(answers) and all(y == 0.5 for y in answers)
 
     def _learn_policy(self, i: int, reward_fn, reward_model: PreferenceRewardModel) -> tuple[Policy, dict]:
         def on_step(j: int, total: int, _stats: dict | None = None) -> None:

@@ -7,7 +7,7 @@ fell early comparable. Only y in {0, 1} trains R_H (Eq. proposed_preference_loss
 The model is refitted from fresh weights after every reward update with a seed, so a resumed run reproduces an
 uninterrupted one, and its per-step reward is standardised by its mean and spread over the whole normalised
 feature box: R_H's Bradley-Terry scale is arbitrary, and without a fixed scale beta in r = (1-beta) R_H +
-beta R_D would have no meaning (research/dapper_cartoon.md, point 3).
+beta R_D would have no meaning.
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 The paper's denominator sums over j; we normalise over the candidates pi_x, which is what makes p a
 distribution. With the paper's alpha = 1e-3 and D in [0, 1] the weights differ by at most 0.1 %, i.e. sampling
-is practically uniform (research/dapper_cartoon.md, point 5); the loop's default is 5
+is practically uniform; the loop's default is 5
 (``ExperimentConfig.alpha`` says why).
 """
 

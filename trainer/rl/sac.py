@@ -1,6 +1,6 @@
 """PEBBLE's learner: soft actor-critic with a replay buffer whose rewards are recomputed from stored features.
 
-PEBBLE (Lee et al. 2021; defaults from B-Pref's train_PEBBLE.yaml, research/pbrl_anchors.md) pre-trains
+PEBBLE (Lee et al. 2021; defaults from B-Pref's train_PEBBLE.yaml) pre-trains
 without a reward by maximising a particle estimate of state entropy (distance to the k-th nearest neighbour,
 k = 5, normalised by its running spread), then learns off-policy from the preference reward and relabels the
 whole replay buffer after every reward update. Here the buffer stores each step's features and constraint

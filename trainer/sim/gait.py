@@ -1,6 +1,6 @@
 """A gait controller with balance feedback that a from-scratch PPO policy modulates (the `fast` action space).
 
-Why it exists: the measured probes in ``shared/research/quadruped_rl.md`` showed that PPO on raw joint targets
+Why it exists: feasibility probes on a 2-core machine showed that PPO on raw joint targets
 learns to stand still, and that an open-loop trot generator falls 93 % of the time; with foot placement and
 attitude feedback under the policy, walking criteria were met in one to three minutes on two cores. The policy
 sets what the paper's features measure (body height, incline, gait cycle, phase offsets) plus speed commands and
