@@ -13,7 +13,6 @@ from trainer.loop.experiment import Experiment, run_experiment
 from trainer.loop.methods import METHODS
 from trainer.loop.report import Run, colour, parameter_curves
 from trainer.loop.sweep import sweep_specs
-from trainer.preference.discriminator import Discriminator
 
 ITERATION_KEYS = {
     "iteration",
@@ -165,26 +164,6 @@ def test_the_run_standardises_r_d_when_asked(standardise, tmp_path):
         assert 0.05 < reward.diversity_mean < 0.6 and 0.01 < reward.diversity_std < 0.3
     else:
         assert (reward.diversity_mean, reward.diversity_std) == (0.0, 1.0)
-
-
-@pytest.mark.parametrize(
-    ("last_answers", "kind"), [([0.5, 0.5, 0.5], "distance (fallback)"), ([0.5, 1.0, 0.5], "discriminator")]
-)
-def test_an_iteration_of_only_cant_decide_switches_r_d_to_the_distance_term(last_answers, kind, tmp_path):
-    exp = Experiment(tiny("dapper"), tmp_path)
-    exp._seed_archive()
-    rng = np.random.default_rng(0)
-    features = rng.uniform([30, -8, 0.3, 40, 40, 0], [60, 8, 0.5, 60, 60, 10], size=(12, 16, 6))
-    discriminator = Discriminator(exp.task, seed=0)
-    discriminator.fit(features[:6], features[6:], np.array([0.5, 1.0, 0.5, 0.0, 0.5, 1.0]))  # both kinds seen
-    assert discriminator.trained
-    exp.queries = [{"iteration": 1, "y": y} for y in (1.0, 0.5)] + [{"iteration": 2, "y": y} for y in last_answers]
-    reward_model = exp.reward_models(0)[0]
-    assert exp._reward(3, reward_model, discriminator)[1] == kind
-    stored_before = Experiment(tiny("dapper", break_stalls=False), tmp_path / "old")
-    stored_before._seed_archive()
-    stored_before.queries = exp.queries
-    assert stored_before._reward(3, reward_model, discriminator)[1] == "discriminator"
 
 
 def test_variants_are_named_apart_from_their_method(tmp_path):

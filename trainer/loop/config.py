@@ -45,10 +45,6 @@ class ExperimentConfig:
     deadlock_breaker: bool = True
     """While D has not seen both kinds of label (all "can't decide" so far, or none), DAPPER's R_D falls back to
     Ours-DM's distance term, the label-free diversity push that broke every deadlock in the cartoon study."""
-    break_stalls: bool = True
-    """With ``deadlock_breaker``, fall back to the distance term also for the policy after an iteration whose
-    queries were all "can't decide": with the command learner one decided label in iteration 2 kept the breaker
-    off while the next 180 queries went undecided (docs/results/README.md)."""
     reward_scale: float = 0.15
     """r is scaled to the stand-in reward's size, which the PPO presets were tuned on. With R_H fitted on 400
     threshold-0 labels (nearly -d_pref), a fast-preset policy reached d_pref 0.038 at satisfaction 0.95 with
@@ -79,7 +75,6 @@ class ExperimentConfig:
         "seed_design": "uniform",
         "init_spread": 0.0,
         "standardise_diversity": False,
-        "break_stalls": False,
     }
     """Fields newer than some stored runs, with the value those runs had."""
 

@@ -200,7 +200,7 @@ class Experiment:
     def _reward(self, i: int, reward_model: PreferenceRewardModel, discriminator: Discriminator) -> tuple[object, str]:
         diversity, kind = None, "none"
         if self.method.diversity == "discriminator":
-            if discriminator.trained and not (self.cfg.deadlock_breaker and self._stalled(i - 1)):
+            if discriminator.trained:
                 ids = self.archive.ids()
                 if len(ids) > self.cfg.rd_partners:
                     rng = np.random.default_rng(self._seed("rd-partners", i))
@@ -215,11 +215,6 @@ class Experiment:
             reward_model, diversity, self.cfg.beta, self.cfg.reward_scale, self.cfg.standardise_diversity
         )
         return reward, kind
-
-    def _stalled(self, j: int) -> bool:
-        """Whether iteration j asked queries and every answer was "can't decide" (and stalls are to be broken)."""
-        answers = [q["y"] for q in self.queries if q["iteration"] == j]
-        return self.cfg.break_stalls and bool(answers) and all(y == 0.5 for y in answers)
 
     def _learn_policy(self, i: int, reward_fn, reward_model: PreferenceRewardModel) -> tuple[Policy, dict]:
         def on_step(j: int, total: int, _stats: dict | None = None) -> None:
