@@ -209,22 +209,20 @@ def bench_precision(
     Runs already in ``precision.json`` (same task, seed, preset and iterations) are kept, so an interrupted
     benchmark resumes; the files are rewritten after every run.
     """
-    for name in tasks:
-        get_task(name)
-    get_preset(preset)
+    names = [get_task(t).name for t in tasks]  # a bad name fails before anything runs
+    wanted = get_preset(preset, num_iterations=iterations).num_iterations
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / "precision.json"
     runs: list[dict] = json.loads(path.read_text())["runs"] if path.exists() else []
-    wanted = get_preset(preset, num_iterations=iterations).num_iterations
 
     def done(task: str, seed: int) -> bool:
         return any((r["task"], r["seed"], r["preset"], r["iterations"]) == (task, seed, preset, wanted) for r in runs)
 
-    names = [get_task(t).name for t in tasks]
     todo = [(t, s) for t in names for s in seeds if not done(t, s)]
     for task, seed in tqdm(todo, desc="bench precision", unit="run"):
         runs.append(precision_run(preset, task, seed, iterations))
-        summary = _write_precision(runs, names, seeds, preset, wanted, out_dir)
+        if (task, seed) != todo[-1]:  # the last run's files are written below with the rest
+            _write_precision(runs, names, seeds, preset, wanted, out_dir)
     summary = _write_precision(runs, names, seeds, preset, wanted, out_dir)
     return {"summary": summary, "files": [str(path), str(out_dir / "precision.md")]}
 
