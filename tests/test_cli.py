@@ -46,6 +46,8 @@ def test_bench_precision_writes_both_files_with_every_field_and_resumes(tmp_path
         "seed",
         "preset",
         "learner",
+        "reward",
+        "episodes_per_candidate",
         "iterations",
         "d_pref",
         "feature_errors",
@@ -60,6 +62,7 @@ def test_bench_precision_writes_both_files_with_every_field_and_resumes(tmp_path
         "versions",
     }
     assert len(run["command"]) == 10
+    assert (run["reward"], run["episodes_per_candidate"]) == ("episode", 2)  # the command search's own defaults
     assert set(run["feature_errors"]) == {"body_height", "body_incline"}
     assert run["feature_errors"]["body_height"] == pytest.approx(abs(run["features"]["body_height"] - 45.0), abs=1e-3)
     summary = saved["summary"]["posture"]
@@ -71,7 +74,7 @@ def test_bench_precision_writes_both_files_with_every_field_and_resumes(tmp_path
         and summary["fall_rate_worst"] <= 0.02
     )
     table = (tmp_path / "precision.md").read_text()
-    assert "| posture | 1 |" in table and "| posture | 0 | command | 4 |" in table
+    assert "| posture | 1 |" in table and "| posture | 0 | command | episode | 2 | 4 |" in table
     assert json.loads(proc.stdout)["summary"]["posture"]["seeds"] == [0]
     again = _dapper(*args)  # the run is in the file already: nothing is trained again
     assert again.returncode == 0 and json.loads((tmp_path / "precision.json").read_text())["runs"] == [run]

@@ -1,5 +1,5 @@
-"""The command learner: its exact constraint penalty by hand, a real search that lands near f*, and that a
-from-scratch search depends on its seed and start only."""
+"""The command learner: its exact constraint penalty by hand, candidates scored on shared starts, a real search
+that lands near f*, and that a from-scratch search depends on its seed and start only."""
 
 from __future__ import annotations
 
@@ -9,11 +9,12 @@ import numpy as np
 import pytest
 
 from trainer.features import get_task
-from trainer.rl.command import episode_fitness
+from trainer.rl.command import _episodes, episode_fitness
 from trainer.rl.config import get_preset
 from trainer.rl.evaluate import evaluate_policy
 from trainer.rl.rewards import FeatureTargetReward
 from trainer.rl.runner import train_policy
+from trainer.sim.env import QuadrupedEnv
 
 
 def test_only_the_excess_over_each_budget_is_charged():
@@ -23,6 +24,20 @@ def test_only_the_excess_over_each_budget_is_charged():
     fitness = episode_fitness(total, costs, cfg)
     # within budget: no charge; 2 + 4 steps over: 0.5 * 6 = 3 and the fixed 0.1; one collision is within d = 10
     assert fitness == pytest.approx([1.0, (64.0 - 3.0) / 64.0 - 0.1, 1.0])
+
+
+def test_every_candidate_of_a_generation_is_scored_on_the_same_starts(tiny_cfg):
+    cfg = replace(tiny_cfg, num_envs=8, episodes_per_candidate=2, episode_length=24)
+    reward = FeatureTargetReward(get_task("posture"))
+    heights = np.zeros((4, 10))
+    heights[:, 0] = [0.0, 0.2, -0.2, 0.4]
+    with QuadrupedEnv(8, "gait", 24, seed=0, nthread=2) as env:
+        alike, _ = _episodes(env, cfg, reward, np.zeros((4, 10)))
+        apart, _ = _episodes(env, cfg, reward, heights)
+    # four copies of one command on the generation's two shared starts score exactly alike; on a new
+    # generation's starts, commands that differ score apart
+    assert len(alike) == 4 and np.all(alike == alike[0])
+    assert len(set(apart.tolist())) == 4
 
 
 def test_a_short_search_moves_the_command_to_the_target_height():

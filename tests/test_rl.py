@@ -13,7 +13,7 @@ from trainer.rl.config import get_preset
 from trainer.rl.constraints import LagrangeMultipliers, step_costs
 from trainer.rl.evaluate import evaluate_policy, generate_trajectories
 from trainer.rl.policy import Policy
-from trainer.rl.rewards import FeatureTargetReward
+from trainer.rl.rewards import EpisodeTargetReward, FeatureTargetReward
 from trainer.rl.runner import train_policy
 from trainer.rl.vec_env import ConstrainedVecEnv
 from trainer.sim.env import QuadrupedEnv, StepBatch
@@ -56,6 +56,25 @@ def _batch(**overrides) -> StepBatch:
     }
     base.update(overrides)
     return StepBatch(**base)
+
+
+def test_episode_reward_pays_minus_length_times_d_pref_of_the_episode_mean_at_its_end():
+    reward = EpisodeTargetReward(get_task("posture"))  # 45 cm in 25-65, 0 deg in -10..10, two features
+
+    def step(heights, inclines, episode_step, fell, time_out):
+        features = np.full((3, 6), np.nan)  # gait features unmeasured: Posture does not judge them
+        features[:, 0], features[:, 1] = heights, inclines
+        done = {"fell": np.array(fell), "time_out": np.array(time_out)}
+        return reward(_batch(features=features, episode_step=np.array(episode_step), **done))
+
+    # env 0: one episode at 44, 46, 48 cm; env 1: the end of an older episode, then a new one that falls after
+    # two steps; env 2: on target, never done
+    no = (False, False, False)
+    assert step([44.0, 45.0, 45.0], [0.0, 2.0, 0.0], [0, 7, 3], no, no) == pytest.approx([0.0, 0.0, 0.0])
+    assert step([46.0, 47.0, 45.0], [0.0, 0.0, 0.0], [1, 0, 4], no, no) == pytest.approx([0.0, 0.0, 0.0])
+    last = step([48.0, 43.0, 45.0], [0.0, 1.0, 0.0], [2, 1, 5], (False, True, False), (True, False, False))
+    # env 0: mean 46 cm -> (1/40) / sqrt(2), 3 steps; env 1: mean (45 cm, 0.5 deg) -> (0.5/20) / sqrt(2), 2 steps
+    assert last == pytest.approx([-3 * 0.025 / np.sqrt(2), -2 * 0.025 / np.sqrt(2), 0.0])
 
 
 def test_indicator_costs_and_a_fall_charges_the_rest_of_the_episode():

@@ -16,7 +16,7 @@ from trainer.render.video import render_clip
 from trainer.rl.config import LagrangianPPOConfig, get_preset
 from trainer.rl.evaluate import evaluate_policy, generate_trajectories
 from trainer.rl.policy import Policy
-from trainer.rl.rewards import FeatureTargetReward
+from trainer.rl.rewards import perfect_reward_kind, target_reward
 from trainer.rl.runner import train_policy
 from trainer.sim.env import QuadrupedEnv
 from trainer.sim.gait import N_COMMANDS
@@ -53,10 +53,19 @@ def _held_command(policy: Policy) -> list[float] | None:
 
 
 def bench_train(
-    preset: str, task_name: str, seed: int, video: Path | None = None, iterations: int | None = None
+    preset: str,
+    task_name: str,
+    seed: int,
+    video: Path | None = None,
+    iterations: int | None = None,
+    reward: str | None = None,
 ) -> dict:
+    """One policy from scratch on a stand-in reward (``reward``: "episode" or "step"; default the learner's
+    perfect reward, ``perfect_reward_kind``), evaluated on fresh episodes."""
     task = get_task(task_name)
     cfg = get_preset(preset, num_iterations=iterations)
+    reward = reward or perfect_reward_kind(cfg.learner)
+    reward_fn = target_reward(task, reward)
     raw_rate, physics_rate = raw_rollout_rate(cfg)
     bar = tqdm(total=cfg.num_iterations, desc=f"train {preset}/{task.name}", unit="it", leave=False)
 
@@ -64,7 +73,7 @@ def bench_train(
         bar.update(1)
         bar.set_postfix(reward=f"{stats['reward']:.3f}", falls=f"{stats['fall_rate_per_episode']:.2f}")
 
-    result = train_policy(cfg, FeatureTargetReward(task), seed, progress)
+    result = train_policy(cfg, reward_fn, seed, progress)
     bar.close()
     evaluation = evaluate_policy(result.policy, cfg, task, seed=seed + 10_000)
     out = {
@@ -74,6 +83,8 @@ def bench_train(
         "action_space": cfg.action_space,
         "num_envs": cfg.num_envs,
         "iterations": cfg.num_iterations,
+        "reward": reward,
+        "episodes_per_candidate": cfg.episodes_per_candidate if cfg.learner == "command" else None,
         "wall_s": round(result.wall_s, 2),
         "env_steps": result.env_steps,
         "env_steps_per_s": round(result.env_steps / result.wall_s, 1),
@@ -103,6 +114,8 @@ RUN_FIELDS = (
     "seed",
     "preset",
     "learner",
+    "reward",
+    "episodes_per_candidate",
     "iterations",
     "d_pref",
     "feature_errors",
@@ -118,9 +131,11 @@ RUN_FIELDS = (
 )
 
 
-def precision_run(preset: str, task_name: str, seed: int, iterations: int | None = None) -> dict:
+def precision_run(
+    preset: str, task_name: str, seed: int, iterations: int | None = None, reward: str | None = None
+) -> dict:
     """One `bench train` run reduced to what the precision table needs, with each feature's error to f*."""
-    out = bench_train(preset, task_name, seed, iterations=iterations)
+    out = bench_train(preset, task_name, seed, iterations=iterations, reward=reward)
     task = get_task(task_name)
     out["feature_errors"] = {n: round(abs(out["features"][n] - task.targets[n]), 4) for n in task.feature_names}
     out["learner"] = get_preset(preset).learner
@@ -160,8 +175,9 @@ def precision_summary(runs: list[dict]) -> dict[str, dict]:
 _UNITS = {f.name: f.unit for f in FEATURES}
 
 
-def precision_markdown(runs: list[dict], summary: dict[str, dict]) -> str:
-    """The summary table, one row per task, and the runs, one row per task and seed."""
+def precision_markdown(runs: list[dict], summary: dict[str, dict], setting: tuple) -> str:
+    """The summary table (one row per task, over the runs of ``setting``) and every run, one row each."""
+    preset, iterations, reward, per = setting
     lines = [
         "# Precision with the perfect reward",
         "",
@@ -169,6 +185,9 @@ def precision_markdown(runs: list[dict], summary: dict[str, dict]) -> str:
         "constraint satisfaction >= {constraint_satisfaction}, falls <= {fall_rate} on every run.".format(
             **PRECISION_TARGETS
         ),
+        "",
+        f"Summary: preset {preset}, J = {iterations}, reward {reward}"
+        + (f", {per} episodes per candidate." if per else "."),
         "",
         "| task | seeds | d_pref median | d_pref worst | feature errors, median (worst) | satisfaction worst | "
         "falls worst | wall_s median | env steps/s | raw steps/s | targets |",
@@ -187,14 +206,15 @@ def precision_markdown(runs: list[dict], summary: dict[str, dict]) -> str:
         )
     lines += [
         "",
-        "| task | seed | learner | J | d_pref | features | satisfaction | falls | wall_s | env steps/s | "
-        "raw steps/s | ratio |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| task | seed | learner | reward | episodes per candidate | J | d_pref | features | satisfaction | falls | "
+        "wall_s | env steps/s | raw steps/s | ratio |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in runs:
         features = ", ".join(f"{r['features'][n]}" for n in r["feature_errors"])
         lines.append(
-            f"| {r['task']} | {r['seed']} | {r['learner']} | {r['iterations']} | {r['d_pref']:.4f} | {features} | "
+            f"| {r['task']} | {r['seed']} | {r['learner']} | {r['reward']} | {r['episodes_per_candidate'] or '-'} | "
+            f"{r['iterations']} | {r['d_pref']:.4f} | {features} | "
             f"{r['constraint_satisfaction']:.2f} | {r['fall_rate']:.2f} | {r['wall_s']} | {r['env_steps_per_s']:.0f} | "
             f"{r['raw_rollout_steps_per_s']:.0f} | {r['throughput_ratio']:.2f} |"
         )
@@ -202,44 +222,63 @@ def precision_markdown(runs: list[dict], summary: dict[str, dict]) -> str:
 
 
 def bench_precision(
-    preset: str, tasks: list[str], seeds: list[int], out_dir: Path, iterations: int | None = None
+    preset: str,
+    tasks: list[str],
+    seeds: list[int],
+    out_dir: Path,
+    iterations: int | None = None,
+    reward: str | None = None,
 ) -> dict:
     """Every task x seed on the perfect reward; ``precision.json`` and ``precision.md`` in ``out_dir``.
 
-    Runs already in ``precision.json`` (same task, seed, preset and iterations) are kept, so an interrupted
-    benchmark resumes; the files are rewritten after every run.
+    Runs already in ``precision.json`` (same task, seed and setting: preset, iterations, reward, episodes per
+    candidate) are kept, so an interrupted benchmark resumes; the files are rewritten after every run.
     """
     names = [get_task(t).name for t in tasks]  # a bad name fails before anything runs
-    wanted = get_preset(preset, num_iterations=iterations).num_iterations
+    cfg = get_preset(preset, num_iterations=iterations)
+    reward = reward or perfect_reward_kind(cfg.learner)
+    target_reward(get_task(names[0]), reward)  # and so does a bad reward
+    setting = (preset, cfg.num_iterations, reward, cfg.episodes_per_candidate if cfg.learner == "command" else None)
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / "precision.json"
     runs: list[dict] = json.loads(path.read_text())["runs"] if path.exists() else []
+    for r in runs:  # rows written before these fields existed: the dense reward, one episode per candidate
+        r.setdefault("reward", "step")
+        r.setdefault("episodes_per_candidate", 1 if r["learner"] == "command" else None)
 
     def done(task: str, seed: int) -> bool:
-        return any((r["task"], r["seed"], r["preset"], r["iterations"]) == (task, seed, preset, wanted) for r in runs)
+        return any((r["task"], r["seed"]) == (task, seed) and _setting(r) == setting for r in runs)
 
     todo = [(t, s) for t in names for s in seeds if not done(t, s)]
     for task, seed in tqdm(todo, desc="bench precision", unit="run"):
-        runs.append(precision_run(preset, task, seed, iterations))
+        runs.append(precision_run(preset, task, seed, iterations, reward))
         if (task, seed) != todo[-1]:  # the last run's files are written below with the rest
-            _write_precision(runs, names, seeds, preset, wanted, out_dir)
-    summary = _write_precision(runs, names, seeds, preset, wanted, out_dir)
+            _write_precision(runs, names, seeds, setting, out_dir)
+    summary = _write_precision(runs, names, seeds, setting, out_dir)
     return {"summary": summary, "files": [str(path), str(out_dir / "precision.md")]}
 
 
+def _setting(run: dict) -> tuple:
+    return run["preset"], run["iterations"], run["reward"], run["episodes_per_candidate"]
+
+
 def _write_precision(
-    runs: list[dict], tasks: list[str], seeds: list[int], preset: str, iterations: int, out_dir: Path
+    runs: list[dict], tasks: list[str], seeds: list[int], setting: tuple, out_dir: Path
 ) -> dict[str, dict]:
-    """Rewrite both files: every run kept, the summary over this call's tasks, seeds, preset and iterations."""
-    runs.sort(key=lambda r: (r["preset"], r["iterations"], r["task"], r["seed"]))
-    chosen = [
-        r
-        for r in runs
-        if r["task"] in tasks and r["seed"] in seeds and (r["preset"], r["iterations"]) == (preset, iterations)
-    ]
+    """Rewrite both files: every run kept, the summary over this call's tasks, seeds and setting."""
+    runs.sort(key=lambda r: (*_setting(r)[:3], r["episodes_per_candidate"] or 0, r["task"], r["seed"]))
+    chosen = [r for r in runs if r["task"] in tasks and r["seed"] in seeds and _setting(r) == setting]
     summary = precision_summary(sorted(chosen, key=lambda r: (tasks.index(r["task"]), r["seed"])))
-    payload = {"preset": preset, "iterations": iterations, "targets": PRECISION_TARGETS, "summary": summary}
-    payload["runs"] = runs
+    preset, iterations, reward, per = setting
+    payload = {
+        "preset": preset,
+        "iterations": iterations,
+        "reward": reward,
+        "episodes_per_candidate": per,
+        "targets": PRECISION_TARGETS,
+        "summary": summary,
+        "runs": runs,
+    }
     (out_dir / "precision.json").write_text(json.dumps(payload, indent=2) + "\n")
-    (out_dir / "precision.md").write_text(precision_markdown(runs, summary))
+    (out_dir / "precision.md").write_text(precision_markdown(runs, summary, setting))
     return summary

@@ -10,7 +10,7 @@ from pathlib import Path
 from trainer.annotators import ANNOTATOR_KINDS
 from trainer.features.tasks import TASKS
 from trainer.loop.methods import METHODS
-from trainer.rl.config import PRESETS
+from trainer.rl.config import PRESETS, TARGET_REWARDS
 
 
 def _experiment_args(p: argparse.ArgumentParser, many: bool) -> None:
@@ -73,6 +73,8 @@ def build_parser() -> tuple[argparse.ArgumentParser, argparse._SubParsersAction]
     train.add_argument("--seed", type=int, default=0)
     train.add_argument("--iterations", type=int, default=None, help="override the preset's iterations per policy")
     train.add_argument("--video", type=Path, default=None, help="also render an evaluation episode to this .webm")
+    reward_help = "stand-in reward: the episode's -d_pref(f(tau)) or each step's -d_pref (default: the learner's own)"
+    train.add_argument("--reward", default=None, choices=TARGET_REWARDS, help=reward_help)
     precision = bench_sub.add_parser(
         "precision", help="tasks x seeds on the perfect reward; writes precision.json and precision.md (resumes)"
     )
@@ -80,6 +82,7 @@ def build_parser() -> tuple[argparse.ArgumentParser, argparse._SubParsersAction]
     precision.add_argument("--tasks", default=",".join(TASKS), help="comma-separated (default: all four)")
     precision.add_argument("--seeds", default="0,1,2,3,4", help="comma-separated (default 0-4)")
     precision.add_argument("--iterations", type=int, default=None, help="override the preset's iterations per policy")
+    precision.add_argument("--reward", default=None, choices=TARGET_REWARDS, help=reward_help)
     precision.add_argument("--out", type=Path, default=Path("docs/benchmarks"), help="default docs/benchmarks")
     env = bench_sub.add_parser(
         "envelope", help="the gait controller's reach per feature; writes envelope.json, .md and .png"
@@ -173,12 +176,14 @@ def run_command(args: argparse.Namespace) -> None:
             raise ValueError(f"--video must end in .webm, got {args.video}")
         from trainer.bench import bench_train
 
-        print(json.dumps(bench_train(args.preset, args.task, args.seed, args.video, args.iterations), indent=2))
+        result = bench_train(args.preset, args.task, args.seed, args.video, args.iterations, args.reward)
+        print(json.dumps(result, indent=2))
     elif args.command == "bench" and args.bench == "precision":
         from trainer.bench import bench_precision
 
         tasks = [t.strip() for t in args.tasks.split(",") if t.strip()]
-        print(json.dumps(bench_precision(args.preset, tasks, _seeds(args.seeds), args.out, args.iterations), indent=2))
+        result = bench_precision(args.preset, tasks, _seeds(args.seeds), args.out, args.iterations, args.reward)
+        print(json.dumps(result, indent=2))
     elif args.command == "bench" and args.bench == "envelope":
         if args.episodes < 1:
             raise ValueError(f"--episodes must be at least 1, got {args.episodes}")

@@ -31,7 +31,7 @@ from trainer.preference.archive import save_bank
 from trainer.render.video import render_clip
 from trainer.rl.config import get_preset
 from trainer.rl.evaluate import generate_trajectories
-from trainer.rl.rewards import FeatureTargetReward
+from trainer.rl.rewards import perfect_reward_kind, target_reward
 from trainer.rl.runner import train_policy
 from trainer.store.annotator import DatabaseAnnotator
 from trainer.store.db import Database
@@ -245,7 +245,8 @@ class Worker:
         def on_step(j: int, total: int, _stats: dict) -> None:
             self.report(experiment_id, "training the reference policy", j / total, None)
 
-        result = train_policy(ppo, FeatureTargetReward(get_task(cfg.task)), seed=cfg.seed + 7919, progress=on_step)
+        reward = target_reward(get_task(cfg.task), perfect_reward_kind(ppo.learner))
+        result = train_policy(ppo, reward, seed=cfg.seed + 7919, progress=on_step)
         rollout = generate_trajectories(result.policy, ppo, 1, seed=cfg.seed + 7919)
         folder = self.media / "experiments" / str(experiment_id)
         result.policy.save(folder / "reference.pt")

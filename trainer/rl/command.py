@@ -4,10 +4,16 @@ Why: the paper's features are trajectory means of quantities the gait controller
 incline, gait cycle, phase offsets), so what a policy has to learn is *which* command to hold, to a precision of a
 few millimetres and a fraction of a degree. PPO's Gaussian noise, drawn afresh every 20 ms, averages out over a
 stride and spends the velocity budgets while the policy learns to walk under it; its final mean stopped 1 cm
-and more from the target (docs/benchmarks.md). Here every environment holds one sampled command for its whole
-episode (exploration in parameter space, as in evolution strategies), the episode's return under the caller's
-per-step reward ranks the samples, and CMA-ES (Hansen's ``cma`` package) moves the command distribution. The
-controller in the environment does all the feedback; the policy is state-independent.
+and more from the target (docs/benchmarks.md). Here each sampled command is held for whole episodes
+(exploration in parameter space, as in evolution strategies), the episode returns under the caller's reward rank
+the samples, and CMA-ES (Hansen's ``cma`` package) moves the command distribution. The controller in the
+environment does all the feedback; the policy is state-independent.
+
+Each command is scored on ``episodes_per_candidate`` episodes whose starts, drawn afresh every generation from
+the pool of walking states, all candidates share (common random numbers). An episode's mean body height moves
+by up to a centimetre with the height it starts at, more than the precision asked of the search, so with one
+random start per sample the ranking followed the starts' luck; shared starts leave only the commands to tell
+the samples apart, and several per candidate keep the search from fitting one start.
 
 The constraints enter as an exact penalty on each episode's excess over the budget d: an episode within every
 budget pays nothing, one that spends k steps too many on a constraint pays ``excess_penalty * k / T`` plus a
@@ -60,7 +66,7 @@ def train_command(
         else:
             x0 = np.zeros(N_COMMANDS) if initial_action is None else np.clip(initial_action[:N_COMMANDS], -0.9, 0.9)
             options = {
-                "popsize": cfg.num_envs,
+                "popsize": cfg.num_envs // cfg.episodes_per_candidate,
                 "seed": _cma_seed(seed),
                 "bounds": [-1.0, 1.0],
                 "CMA_stds": env.exploration[:N_COMMANDS].tolist(),
@@ -77,10 +83,10 @@ def train_command(
         env_steps = 0
         for it in range(cfg.num_iterations):
             t0 = time.perf_counter()
-            commands = np.asarray(es.ask())
-            fitness, stats = _episodes(env, cfg, reward_fn, commands)
+            candidates = np.asarray(es.ask())
+            fitness, stats = _episodes(env, cfg, reward_fn, candidates)
             t1 = time.perf_counter()
-            es.tell(list(commands), (-fitness).tolist())
+            es.tell(list(candidates), (-fitness).tolist())
             env_steps += cfg.num_envs * cfg.episode_length
             stats.update(iteration=it, rollout_s=t1 - t0, update_s=time.perf_counter() - t1)
             history.append(stats)
@@ -113,16 +119,17 @@ def episode_fitness(total: np.ndarray, costs: np.ndarray, cfg: LagrangianPPOConf
 
 
 def _episodes(
-    env: QuadrupedEnv, cfg: LagrangianPPOConfig, reward_fn: RewardFn, commands: np.ndarray
+    env: QuadrupedEnv, cfg: LagrangianPPOConfig, reward_fn: RewardFn, candidates: np.ndarray
 ) -> tuple[np.ndarray, dict]:
-    """One episode per environment holding its row of ``commands``; returns each episode's fitness and stats.
-
-    Fitness (``episode_fitness``) counts the caller's reward plus the alive bonus, minus the fall penalty.
-    """
+    """Each row of ``candidates`` held for one episode in each of ``num_envs / len(candidates)`` environments,
+    on starts shared by all candidates; returns each candidate's mean fitness (``episode_fitness``: the caller's
+    reward plus the alive bonus, minus the fall penalty) and the generation's stats."""
     n, length = cfg.num_envs, cfg.episode_length
+    per = n // len(candidates)
     action = np.zeros((n, env.num_actions))
-    action[:, :N_COMMANDS] = commands
-    env.reset()
+    action[:, :N_COMMANDS] = np.repeat(candidates, per, axis=0)
+    rows = np.tile(env.rng.integers(env.num_starts, size=per), len(candidates)) if env.num_starts else None
+    env.reset(start_rows=rows)
     task_return = np.zeros(n)
     total = np.zeros(n)
     costs = np.zeros((n, len(CONSTRAINT_NAMES)))
@@ -148,4 +155,4 @@ def _episodes(
         "episode_costs": dict(zip(CONSTRAINT_NAMES, costs.mean(axis=0).round(3).tolist(), strict=True)),
         "lambdas": dict.fromkeys(CONSTRAINT_NAMES, cfg.excess_penalty),
     }
-    return fitness, stats
+    return fitness.reshape(len(candidates), per).mean(axis=1), stats

@@ -56,6 +56,9 @@ class LagrangianPPOConfig:
     per-step reward (PPO prices violations with the Lagrange multipliers instead)."""
     violation_penalty: float = 0.02
     """Command search: fixed charge of an episode that breaks any budget, in units of the per-step reward."""
+    episodes_per_candidate: int = 8
+    """Command search: episodes each sampled command is scored on, from starts that every candidate of the
+    generation shares, so the population is ``num_envs / episodes_per_candidate`` commands."""
     eval_episodes: int = 64
     nthread: int | None = None
     """Physics threads; None uses every core."""
@@ -66,10 +69,22 @@ class LagrangianPPOConfig:
             raise ValueError(f"unknown learner {self.learner!r}; choose one of: command, ppo")
         if self.learner == "command" and self.action_space != "gait":
             raise ValueError("the command learner drives the gait controller: use action_space 'gait' or learner 'ppo'")
+        if self.learner == "command" and (
+            self.episodes_per_candidate < 1
+            or self.num_envs % self.episodes_per_candidate
+            or self.num_envs // self.episodes_per_candidate < 2
+        ):
+            raise ValueError(
+                f"episodes_per_candidate must divide num_envs ({self.num_envs}) and leave at least 2 candidates"
+            )
 
     def to_dict(self) -> dict:
         return asdict(self)
 
+
+TARGET_REWARDS = ("episode", "step")
+"""Stand-ins for R_H when f* is known (``trainer.rl.rewards``): the episode's -d_pref(f(tau)) at its end, or each
+step's -d_pref."""
 
 PRESETS: dict[str, LagrangianPPOConfig] = {
     "tiny": LagrangianPPOConfig(
@@ -80,6 +95,7 @@ PRESETS: dict[str, LagrangianPPOConfig] = {
         hidden_dims=(32, 32),
         eval_episodes=8,
         episode_length=64,
+        episodes_per_candidate=2,
     ),
     "fast": LagrangianPPOConfig(),
     "paper": LagrangianPPOConfig(

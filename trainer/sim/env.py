@@ -142,12 +142,21 @@ class QuadrupedEnv:
         foot[..., 2] = -(h + GEOMETRY.haa[:, 2] - GEOMETRY.foot_radius)
         return leg_ik(foot).reshape(*h.shape[:-1], 12)
 
-    def reset(self, seed: int | None = None) -> np.ndarray:
-        """Start a new episode in every environment; returns the policy observations."""
+    def reset(self, seed: int | None = None, start_rows: np.ndarray | None = None) -> np.ndarray:
+        """Start a new episode in every environment; returns the policy observations.
+
+        ``start_rows`` (N,) picks each environment's start from the pool of walking states (``num_starts`` of
+        them) instead of at random, so that several environments can share a start.
+        """
         if seed is not None:
             self.rng = np.random.default_rng(seed)
-        self._reset_idx(np.arange(self.num_envs))
+        self._reset_idx(np.arange(self.num_envs), start_rows)
         return self._observe()
+
+    @property
+    def num_starts(self) -> int:
+        """Size of the pool of walking start states (0: episodes start planted, at random)."""
+        return 0 if self._starts is None else len(self._starts[0])
 
     def stagger_episodes(self) -> None:
         """Spread the episode clocks uniformly over the episode length (first episodes end early).
@@ -181,14 +190,15 @@ class QuadrupedEnv:
             return None
         return self.state[keep].copy(), self.controller.snapshot(keep)
 
-    def _reset_idx(self, idx: np.ndarray) -> None:
+    def _reset_idx(self, idx: np.ndarray, rows: np.ndarray | None = None) -> None:
         if len(idx) == 0:
             return
         if self._starts is None:
             self._planted_reset(idx)
         else:
             states, clocks = self._starts
-            rows = self.rng.integers(len(states), size=len(idx))
+            if rows is None:
+                rows = self.rng.integers(len(states), size=len(idx))
             s = states[rows].copy()
             qpos, qvel = s[:, self._qpos], s[:, self._qvel]
             yaw, _, _ = yaw_pitch_roll(quat_to_mat(qpos[:, 3:7]))
