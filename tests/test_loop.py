@@ -201,7 +201,7 @@ def test_ex3_curves_group_dapper_runs_by_one_parameter(tmp_path):
         ("annotator", "gpt", "simulated, noisy, overconfident"),
         ("max_queries", 0, "max_queries must be at least 1"),
         ("init_spread", 2.0, "init_spread must be in"),
-        ("seed_design", "grid", "choose one of: stratified, uniform"),
+        ("seed_design", "grid", "choose one of: stratified, uniform, corners"),
     ],
 )
 def test_bad_choices_are_named(field, value, message):

@@ -10,6 +10,7 @@ from pathlib import Path
 from trainer.annotators import ANNOTATOR_KINDS
 from trainer.features.tasks import TASKS
 from trainer.loop.methods import METHODS
+from trainer.preference.commands import SEED_DESIGNS
 from trainer.rl.config import PRESETS, TARGET_REWARDS
 
 
@@ -42,6 +43,13 @@ def _experiment_args(p: argparse.ArgumentParser, many: bool) -> None:
         default=0.5,
         help="start each from-scratch policy at a random command within +-this on the task's features "
         "(default 0.5; 0: the controller's neutral gait)",
+    )
+    p.add_argument(
+        "--seed-design",
+        default="stratified",
+        choices=SEED_DESIGNS,
+        help="where the archive's seed policies sit: a Latin hypercube on the task's features (default), the "
+        "command box's corners first, or independent uniform draws",
     )
     p.add_argument(
         "--ppo-iterations",
@@ -122,6 +130,7 @@ def _config(args: argparse.Namespace, **fields: object):
         beta=args.beta,
         standardise_diversity=args.standardise_diversity,
         init_spread=args.init_spread,
+        seed_design=args.seed_design,
         ppo_iterations=args.ppo_iterations,
         **fields,
     ).validated()

@@ -53,8 +53,9 @@ class ExperimentConfig:
     """R_D averages D over at most this many archived policies (a seeded subset per iteration): D runs for
     every environment and step against each of them, about 0.1 ms per partner and step on 2 cores."""
     seed_design: str = "stratified"
-    """How the archive's seed commands are drawn: "stratified" (a Latin hypercube on the task's features) or
-    "uniform" (independent draws, the design before 2026-12-14)."""
+    """How the archive's seed commands are drawn: "stratified" (a Latin hypercube on the task's features),
+    "corners" (the command box's corners, then a Latin hypercube) or "uniform" (independent draws, the design
+    before 2026-12-14); ``seed_commands``."""
     standardise_diversity: bool = False
     """Standardise R_D over the feature box like R_H, so that beta weighs terms of the same spread (the paper's
     R_D is D's probability, in [0, 1])."""

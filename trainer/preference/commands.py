@@ -15,7 +15,9 @@ from trainer.sim.gait import N_GAIT_ACTIONS
 
 FEATURE_ACTION = {n: k for k, n in enumerate(FEATURE_NAMES)}
 """Gait action dimension that commands each feature (height, incline, cycle, then the three phase offsets)."""
-SEED_DESIGNS = ("stratified", "uniform")
+PHASE_ACTIONS = FEATURE_ACTION["phase_fl_fr"]
+"""Gait action dimensions from here on command the phase offsets."""
+SEED_DESIGNS = ("stratified", "uniform", "corners")
 SEED_COMMAND_RANGE = 0.8
 """Seed policies' commands are uniform in +-0.8 of the action range: the extremes trip the controller."""
 
@@ -33,22 +35,41 @@ def random_command(task: Task, rng: np.random.Generator, spread: float) -> np.nd
 
 
 def seed_commands(task: Task, n: int, design: str, seed_of: Callable[..., int]) -> np.ndarray:
-    """n gait commands (n, N_GAIT_ACTIONS) for the archive's seed policies in +-0.8 on the task's features.
+    """n gait commands (n, N_GAIT_ACTIONS) for the archive's seed policies on the task's features.
 
-    "stratified": a Latin hypercube, i.e. each feature's range cut into n equal strata with one seed in each,
-    from the generator ``seed_of("seed-design")``. Independent uniform draws ("uniform", one generator
+    "stratified": a Latin hypercube in +-0.8, i.e. each feature's range cut into n equal strata with one seed in
+    each, from the generator ``seed_of("seed-design")``. Independent uniform draws ("uniform", one generator
     ``seed_of("seed-policy", k)`` per seed, the design of runs made before 2026-12-14) left every extreme seed of
     one Posture run on the same side (all three seeds that learned policies could be told apart from leaned
     back), so R_H only learned "lean forward" and its optimum sat in a corner of the box; stratified seeds put
     partners far out on both sides of every feature.
+
+    "corners": the corners of the command box (+-1 on every task feature; all of them when there are at most n,
+    else n distinct ones drawn from ``seed_of("seed-design")``), the rest a stratified fill. A pair is decided
+    only when the two d_pref differ by more than the threshold, and only the corners sit farther than 0.5 from
+    f*: with partners at most 0.49 away, a learned policy 0.3 from f* had no partner that the medium threshold
+    (0.3) could tell apart, and a run stalled there (docs/results/README.md).
     """
     if design == "uniform":
         rngs = [np.random.default_rng(seed_of("seed-policy", k)) for k in range(n)]
         return np.stack([random_command(task, rng, SEED_COMMAND_RANGE) for rng in rngs])
     rng = np.random.default_rng(seed_of("seed-design"))
     dims = _feature_dims(task)
-    strata = np.stack([rng.permutation(n) for _ in dims], axis=1)
-    unit = (strata + rng.uniform(size=strata.shape)) / n
     commands = np.zeros((n, N_GAIT_ACTIONS))
-    commands[:, dims] = SEED_COMMAND_RANGE * (2.0 * unit - 1.0)
+    corners = 0
+    if design == "corners":
+        # A phase offset at -1 and at +1 is the same command (half a cycle either way), the one farthest from
+        # the table's target; only the other features have two sides.
+        sided = [d for d in dims if d < PHASE_ACTIONS]
+        k = len(sided)
+        signs = np.ones((2**k, len(dims)))
+        signs[:, [dims.index(d) for d in sided]] = 2.0 * ((np.arange(2**k)[:, None] >> np.arange(k)) & 1) - 1.0
+        if len(signs) > n:
+            signs = signs[np.sort(rng.choice(len(signs), n, replace=False))]
+        corners = len(signs)
+        commands[:corners, dims] = signs
+    fill = n - corners
+    strata = np.stack([rng.permutation(fill) for _ in dims], axis=1)
+    unit = (strata + rng.uniform(size=strata.shape)) / max(fill, 1)
+    commands[corners:, dims] = SEED_COMMAND_RANGE * (2.0 * unit - 1.0)
     return commands
