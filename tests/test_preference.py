@@ -234,11 +234,11 @@ def test_seed_commands_cover_every_stratum_of_each_task_feature():
 
 def test_corner_seeds_take_every_corner_of_posture_and_distinct_ones_of_normal():
     posture = seed_commands(get_task("posture"), 10, "corners", lambda *_: 0)
-    corners = {tuple(c) for c in posture[:4, :2]}
+    corners = {tuple(c) for c in posture[:4, :2] / SEED_COMMAND_RANGE}
     assert corners == {(-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0), (1.0, 1.0)}
     strata = np.floor((posture[4:, :2] / SEED_COMMAND_RANGE + 1.0) / 2.0 * 6).astype(int)
     assert all(sorted(column) == list(range(6)) for column in strata.T)  # the other six fill the box
     normal = seed_commands(get_task("normal"), 10, "corners", lambda *_: 0)
     # height, incline and cycle have two sides (8 corners); a phase offset at +-1 is one command, half a cycle
-    assert len({tuple(c) for c in normal[:8, :6]}) == 8 and np.all(normal[:8, 3:6] == 1.0)
-    assert np.all(np.abs(normal[8:, :6]) <= SEED_COMMAND_RANGE)
+    assert len({tuple(c) for c in normal[:8, :6]}) == 8 and np.all(normal[:8, 3:6] == SEED_COMMAND_RANGE)
+    assert np.all(np.abs(normal[:, :6]) <= SEED_COMMAND_RANGE)

@@ -44,11 +44,12 @@ def seed_commands(task: Task, n: int, design: str, seed_of: Callable[..., int]) 
     back), so R_H only learned "lean forward" and its optimum sat in a corner of the box; stratified seeds put
     partners far out on both sides of every feature.
 
-    "corners": the corners of the command box (+-1 on every task feature; all of them when there are at most n,
+    "corners": the corners of that box (+-0.8 on every task feature; all of them when there are at most n,
     else n distinct ones drawn from ``seed_of("seed-design")``), the rest a stratified fill. A pair is decided
-    only when the two d_pref differ by more than the threshold, and only the corners sit farther than 0.5 from
-    f*: with partners at most 0.49 away, a learned policy 0.3 from f* had no partner that the medium threshold
-    (0.3) could tell apart, and a run stalled there (docs/results/README.md).
+    only when the two d_pref differ by more than the threshold, and the corners sit farthest from f*: on
+    Posture 0.47-0.60 (at +-1 the robot falls in up to 91 % of episodes), where a Latin hypercube's seeds of
+    one run were at most 0.49 away and a learned policy 0.3 from f* had no partner that the medium threshold
+    (0.3) could tell apart (docs/results/README.md).
     """
     if design == "uniform":
         rngs = [np.random.default_rng(seed_of("seed-policy", k)) for k in range(n)]
@@ -58,8 +59,8 @@ def seed_commands(task: Task, n: int, design: str, seed_of: Callable[..., int]) 
     commands = np.zeros((n, N_GAIT_ACTIONS))
     corners = 0
     if design == "corners":
-        # A phase offset at -1 and at +1 is the same command (half a cycle either way), the one farthest from
-        # the table's target; only the other features have two sides.
+        # A phase offset's two signs lead and lag its partner's touchdown by the same share of a cycle, equally
+        # far from the table's target on the circle: one sign each, so that corners differ where it matters.
         sided = [d for d in dims if d < PHASE_ACTIONS]
         k = len(sided)
         signs = np.ones((2**k, len(dims)))
@@ -67,7 +68,7 @@ def seed_commands(task: Task, n: int, design: str, seed_of: Callable[..., int]) 
         if len(signs) > n:
             signs = signs[np.sort(rng.choice(len(signs), n, replace=False))]
         corners = len(signs)
-        commands[:corners, dims] = signs
+        commands[:corners, dims] = SEED_COMMAND_RANGE * signs
     fill = n - corners
     strata = np.stack([rng.permutation(fill) for _ in dims], axis=1)
     unit = (strata + rng.uniform(size=strata.shape)) / max(fill, 1)
