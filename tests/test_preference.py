@@ -156,6 +156,21 @@ def test_discriminability_reward_follows_the_partial_trajectory():
     assert reward.on_box(inputs) == pytest.approx(first, abs=0.05)
 
 
+def test_discriminability_reward_scored_every_fourth_step_keeps_the_return():
+    pairs = labelled(200, 0.2, seed=7)
+    d = Discriminator(POSTURE, seed=0, cfg=QUICK)
+    d.fit(pairs.features_x, pairs.features_i, pairs.y)
+    archive = posture_trajectories(3, np.random.default_rng(1))
+    episode = posture_trajectories(2, np.random.default_rng(2))
+    every_step = DiscriminabilityReward(d, archive, mc_samples=64)
+    sparse = DiscriminabilityReward(d, archive, mc_samples=64, every=4)
+    dense_r = np.stack([every_step(step_batch(episode[:, t], np.full(2, t))) for t in range(16)])
+    sparse_r = np.stack([sparse(step_batch(episode[:, t], np.full(2, t))) for t in range(16)])
+    assert np.all(sparse_r[[1, 2, 3, 5, 6, 7, 9, 10, 11, 13, 14, 15]] == 0.0)  # scored at steps 0, 4, 8, 12 only
+    assert sparse_r[[0, 4, 8, 12]] == pytest.approx(4 * dense_r[[0, 4, 8, 12]], abs=0.2)  # 4 x D there
+    assert sparse_r.sum(axis=0) == pytest.approx(dense_r.sum(axis=0), rel=0.1)  # about the same return
+
+
 def test_distance_reward_by_hand():
     # Archive: one policy on target (45 cm, 0 deg). An episode at 25 cm, 0 deg: normalised distance
     # (0.5 + 0) / sqrt(2); after a second step at 65 cm the running mean is back at 45 cm: distance 0.

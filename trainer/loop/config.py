@@ -52,6 +52,10 @@ class ExperimentConfig:
     rd_partners: int = 24
     """R_D averages D over at most this many archived policies (a seeded subset per iteration): D runs for
     every environment and step against each of them, about 0.1 ms per partner and step on 2 cores."""
+    rd_every: int = 8
+    """R_D scores D against the partners on every rd_every-th step of an episode only, paying rd_every times its
+    value there (``DiscriminabilityReward``): on this machine 6.5 instead of 37 ms per step of 256 robots against
+    24 partners, with the same episode return to 0.1 % (docs/benchmarks.md)."""
     seed_design: str = "stratified"
     """How the archive's seed commands are drawn: "stratified" (a Latin hypercube on the task's features),
     "corners" (the command box's corners, then a Latin hypercube) or "uniform" (independent draws, the design
@@ -73,6 +77,7 @@ class ExperimentConfig:
     RESUMABLE = ("max_queries", "stop_at_convergence", "nthread", "poll_interval")
     """Fields a resumed run may change."""
     ADDED_LATER: ClassVar[dict[str, object]] = {
+        "rd_every": 1,
         "seed_design": "uniform",
         "init_spread": 0.0,
         "standardise_diversity": False,
@@ -101,6 +106,8 @@ class ExperimentConfig:
                 raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
         if self.seed_design not in SEED_DESIGNS:
             raise ValueError(f"unknown seed_design {self.seed_design!r}; choose one of: {', '.join(SEED_DESIGNS)}")
+        if self.rd_every < 1:
+            raise ValueError(f"rd_every must be at least 1, got {self.rd_every}")
         if not 0.0 <= self.init_spread <= 1.0:
             raise ValueError(f"init_spread must be in [0, 1] (action units), got {self.init_spread}")
         if not 0.0 <= self.beta <= 1.0:

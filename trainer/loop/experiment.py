@@ -206,7 +206,8 @@ class Experiment:
                     rng = np.random.default_rng(self._seed("rd-partners", i))
                     ids = [ids[k] for k in sorted(rng.choice(len(ids), self.cfg.rd_partners, replace=False))]
                 trajectories = np.stack([self.archive.features(k)[0] for k in ids])
-                diversity, kind = DiscriminabilityReward(discriminator, trajectories), "discriminator"
+                diversity = DiscriminabilityReward(discriminator, trajectories, every=self.cfg.rd_every)
+                kind = "discriminator"
             elif self.cfg.deadlock_breaker:
                 diversity, kind = DistanceReward(self.task, self.archive.policy_features()), "distance (fallback)"
         elif self.method.diversity == "distance":

@@ -40,19 +40,32 @@ class _RunningMean:
 class DiscriminabilityReward:
     """R_D(s_t, a_t) = mean over archived policies x of D((partial trajectory up to t), G(pi_x))."""
 
-    def __init__(self, discriminator: Discriminator, archive_features: np.ndarray, mc_samples: int = 2) -> None:
+    def __init__(
+        self, discriminator: Discriminator, archive_features: np.ndarray, mc_samples: int = 2, every: int = 1
+    ) -> None:
         """``archive_features``: one trajectory (T, 6) per archived policy, stacked (M, T, 6). ``mc_samples`` is
-        smaller than for query sampling: R_D is evaluated every step, and a return sums over many masks anyway."""
+        smaller than for query sampling: R_D is evaluated every step, and a return sums over many masks anyway.
+
+        ``every``: D is scored against the archive on every ``every``-th step of an episode only, paying
+        ``every`` times its value there and 0 between, so a return keeps its size; the partial trajectory's
+        embedding still follows every step. D against M partners for E robots is most of a DAPPER
+        iteration's reward cost (docs/benchmarks.md), and its value moves slowly along an episode.
+        """
         self.d = discriminator
         self.archive = discriminator.embed(archive_features)[None]  # (1, M, e)
         self.mc_samples = mc_samples
+        self.every = every
         self._mean = _RunningMean()
 
     def __call__(self, batch: StepBatch) -> np.ndarray:
         inputs, valid = task_inputs(batch.features, self.d.task)
         with torch.no_grad():
             h, seen = self._mean.update(self.d.net.embed(inputs), valid, batch.episode_step == 0)
-        return np.where(seen.numpy(), self._against_archive(h), 0.0)
+        scored = np.flatnonzero(seen.numpy() & (batch.episode_step % self.every == 0))
+        reward = np.zeros(len(inputs))
+        if len(scored):
+            reward[scored] = self.every * self._against_archive(h[scored])
+        return reward
 
     def _against_archive(self, h: torch.Tensor) -> np.ndarray:
         return self.d.prob_from_embeddings(h[:, None], self.archive, self.mc_samples).mean(axis=1)
