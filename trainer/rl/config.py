@@ -54,8 +54,10 @@ class LagrangianPPOConfig:
     excess_penalty: float = 1.0
     """Command search: price of each step an episode spends beyond a constraint's budget d, in units of the
     per-step reward (PPO prices violations with the Lagrange multipliers instead)."""
-    violation_penalty: float = 0.02
-    """Command search: fixed charge of an episode that breaks any budget, in units of the per-step reward."""
+    violation_penalty: float = 0.1
+    """Command search: fixed charge of an episode that breaks any budget, in units of the per-step reward. With
+    0.02 the perfect reward's Posture policies kept 0.67-0.98 of episodes within budgets (d_pref 0.0002-0.004);
+    with 0.1, 0.92-0.95 on the two worst seeds, and d_pref no worse (docs/benchmarks.md)."""
     episodes_per_candidate: int = 8
     """Command search: episodes each sampled command is scored on, from starts that every candidate of the
     generation shares, so the population is ``num_envs / episodes_per_candidate`` commands."""
