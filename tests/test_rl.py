@@ -89,7 +89,7 @@ def test_short_training_run_improves_its_return_and_checkpoint_round_trips(tmp_p
     # task reward the policy optimises. Episode clocks are staggered but every robot starts walking at once,
     # so only after the first 128 steps (four iterations) does each iteration mix all parts of an episode.
     cfg = get_preset("fast", learner="ppo", num_envs=128, num_iterations=24, lambda_lr=0.0, nthread=2)
-    result = train_policy(cfg, FeatureTargetReward(get_task("crawl")), seed=0)
+    result = train_policy(cfg, FeatureTargetReward(get_task("posture")), seed=0)
     rewards = [h["task_reward"] for h in result.history]
     assert np.mean(rewards[-4:]) > np.mean(rewards[4:8]) + 0.02
     assert result.env_steps == cfg.num_envs * cfg.num_steps_per_env * cfg.num_iterations
