@@ -65,3 +65,23 @@ def test_a_search_from_scratch_depends_on_its_seed_and_start_only(tiny_cfg):
     assert np.array_equal(alone.policy(obs), again.policy(obs))
     resumed = train_policy(cfg, reward, seed=3, resume=alone.state)
     assert not np.array_equal(resumed.policy(obs), alone.policy(obs))  # resuming goes on from the old search
+
+
+def test_the_search_moves_only_the_commands_it_is_given(tiny_cfg):
+    start = np.zeros(22)
+    start[[0, 6, 9]] = [0.2, 0.3, -0.4]  # a height, a forward-speed and a swing-height command
+    result = train_policy(
+        replace(tiny_cfg, num_iterations=2),
+        FeatureTargetReward(get_task("posture")),
+        0,
+        initial_action=start,
+        searched=[0, 1],
+    )
+    held = result.policy(np.zeros((1, result.policy.meta["num_obs"])))[0]
+    assert held[0] != pytest.approx(0.2) and held[1] != 0.0  # height and incline searched
+    assert held[2:10] == pytest.approx(start[2:10])  # speed, swing and the rest kept where they started
+    resumed = train_policy(
+        replace(tiny_cfg, num_iterations=1), FeatureTargetReward(get_task("posture")), 0, resume=result.state
+    )
+    again = resumed.policy(np.zeros((1, result.policy.meta["num_obs"])))[0]
+    assert again[2:10] == pytest.approx(start[2:10])  # and so does the search it goes on with

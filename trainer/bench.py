@@ -12,6 +12,7 @@ import numpy as np
 from tqdm import tqdm
 
 from trainer.features.tasks import FEATURES, get_task
+from trainer.preference.commands import feature_commands
 from trainer.render.video import render_clip
 from trainer.rl.config import LagrangianPPOConfig, get_preset
 from trainer.rl.evaluate import evaluate_policy, generate_trajectories
@@ -73,7 +74,7 @@ def bench_train(
         bar.update(1)
         bar.set_postfix(reward=f"{stats['reward']:.3f}", falls=f"{stats['fall_rate_per_episode']:.2f}")
 
-    result = train_policy(cfg, reward_fn, seed, progress)
+    result = train_policy(cfg, reward_fn, seed, progress, searched=feature_commands(task))
     bar.close()
     evaluation = evaluate_policy(result.policy, cfg, task, seed=seed + 10_000)
     out = {

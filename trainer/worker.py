@@ -28,6 +28,7 @@ from trainer.features.tasks import get_task, named
 from trainer.loop.config import ExperimentConfig
 from trainer.loop.experiment import Experiment as LoopExperiment
 from trainer.preference.archive import save_bank
+from trainer.preference.commands import feature_commands
 from trainer.render.video import render_clip
 from trainer.rl.config import get_preset
 from trainer.rl.evaluate import generate_trajectories
@@ -245,8 +246,9 @@ class Worker:
         def on_step(j: int, total: int, _stats: dict) -> None:
             self.report(experiment_id, "training the reference policy", j / total, None)
 
-        reward = target_reward(get_task(cfg.task), perfect_reward_kind(ppo.learner))
-        result = train_policy(ppo, reward, seed=cfg.seed + 7919, progress=on_step)
+        task = get_task(cfg.task)
+        reward = target_reward(task, perfect_reward_kind(ppo.learner))
+        result = train_policy(ppo, reward, cfg.seed + 7919, on_step, searched=feature_commands(task))
         rollout = generate_trajectories(result.policy, ppo, 1, seed=cfg.seed + 7919)
         folder = self.media / "experiments" / str(experiment_id)
         result.policy.save(folder / "reference.pt")

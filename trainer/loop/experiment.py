@@ -30,7 +30,7 @@ from trainer.features.tasks import Task, get_task, named
 from trainer.loop.config import ExperimentConfig, append_jsonl, json_safe, query_row, read_jsonl, run_summary
 from trainer.loop.methods import Method, get_method
 from trainer.preference.archive import ArchiveEntry, PolicyArchive, seed_policy, write_json_atomic
-from trainer.preference.commands import random_command, seed_commands
+from trainer.preference.commands import feature_commands, random_command, seed_commands
 from trainer.preference.discriminator import Discriminator
 from trainer.preference.reward_model import PreferencePairs, PreferenceRewardModel
 from trainer.preference.rewards import CombinedReward, DiscriminabilityReward, DistanceReward
@@ -231,7 +231,8 @@ class Experiment:
         start = None
         if self.cfg.init_spread > 0 and resume is None and self.ppo.action_space == "gait":
             start = random_command(self.task, np.random.default_rng(self._seed("init", i)), self.cfg.init_spread)
-        result = train_policy(self.ppo, reward_fn, self._seed("train", i), on_step, resume, start)
+        searched = feature_commands(self.task)
+        result = train_policy(self.ppo, reward_fn, self._seed("train", i), on_step, resume, start, searched)
         if not self.method.from_scratch:
             torch.save(result.state, self.archive.root / f"it-{i:04d}.state.pt")
             stale = self.archive.root / f"it-{i - 2:04d}.state.pt"

@@ -22,7 +22,8 @@ SEED_COMMAND_RANGE = 0.8
 """Seed policies' commands are uniform in +-0.8 of the action range: the extremes trip the controller."""
 
 
-def _feature_dims(task: Task) -> list[int]:
+def feature_commands(task: Task) -> list[int]:
+    """The gait action dimensions that command the task's features (what the command search moves)."""
     return [FEATURE_ACTION[name] for name in task.feature_names]
 
 
@@ -30,7 +31,7 @@ def random_command(task: Task, rng: np.random.Generator, spread: float) -> np.nd
     """A gait action that is 0 except on the dimensions commanding the task's features, drawn uniformly in
     +-``spread`` there."""
     action = np.zeros(N_GAIT_ACTIONS)
-    action[_feature_dims(task)] = rng.uniform(-spread, spread, len(task.feature_names))
+    action[feature_commands(task)] = rng.uniform(-spread, spread, len(task.feature_names))
     return action
 
 
@@ -55,7 +56,7 @@ def seed_commands(task: Task, n: int, design: str, seed_of: Callable[..., int]) 
         rngs = [np.random.default_rng(seed_of("seed-policy", k)) for k in range(n)]
         return np.stack([random_command(task, rng, SEED_COMMAND_RANGE) for rng in rngs])
     rng = np.random.default_rng(seed_of("seed-design"))
-    dims = _feature_dims(task)
+    dims = feature_commands(task)
     commands = np.zeros((n, N_GAIT_ACTIONS))
     corners = 0
     if design == "corners":

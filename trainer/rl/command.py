@@ -15,6 +15,11 @@ by up to a centimetre with the height it starts at, more than the precision aske
 random start per sample the ranking followed the starts' luck; shared starts leave only the commands to tell
 the samples apart, and several per candidate keep the search from fitting one start.
 
+The search moves only the commands of the features the reward judges (``searched``; the caller knows the
+task), the rest hold the controller's nominal gait: searched as well, speed, turning and swing height drifted
+where the reward is flat and took the robot out of the budgets more often (Posture within budgets 0.84
+against 0.95 on the same seed, docs/benchmarks.md).
+
 The constraints enter as an exact penalty on each episode's excess over the budget d: an episode within every
 budget pays nothing, one that spends k steps too many on a constraint pays ``excess_penalty * k / T`` plus a
 fixed ``violation_penalty``. A Lagrangian on the mean cost (as in PPO) charged the population's exploration costs
@@ -26,6 +31,7 @@ budget.
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 
 import cma
 import numpy as np
@@ -51,11 +57,13 @@ def train_command(
     progress: ProgressFn | None = None,
     resume: dict | None = None,
     initial_action: np.ndarray | None = None,
+    searched: Sequence[int] | None = None,
 ) -> TrainResult:
     """A command policy searched from scratch (``initial_action``'s commands, default the nominal gait).
 
-    With ``resume`` (a previous result's ``state``) the search continues from that distribution instead, for
-    the PbRL baseline that keeps one policy across reward updates.
+    ``searched``: the command dimensions the search moves (default all ten); the others hold their initial
+    value. With ``resume`` (a previous result's ``state``) the search continues from that distribution
+    instead, for the PbRL baseline that keeps one policy across reward updates.
     """
     start = time.perf_counter()
     seed_everything(seed)
@@ -63,13 +71,16 @@ def train_command(
     try:
         if resume is not None:
             es = resume["es"]
+            held = resume.get("held", np.zeros(N_COMMANDS))
+            dims = np.asarray(resume.get("searched", np.arange(N_COMMANDS)))
         else:
-            x0 = np.zeros(N_COMMANDS) if initial_action is None else np.clip(initial_action[:N_COMMANDS], -0.9, 0.9)
+            held = np.zeros(N_COMMANDS) if initial_action is None else np.clip(initial_action[:N_COMMANDS], -0.9, 0.9)
+            dims = np.arange(N_COMMANDS) if searched is None else np.asarray(sorted(searched))
             options = {
                 "popsize": cfg.num_envs // cfg.episodes_per_candidate,
                 "seed": _cma_seed(seed),
                 "bounds": [-1.0, 1.0],
-                "CMA_stds": env.exploration[:N_COMMANDS].tolist(),
+                "CMA_stds": env.exploration[dims].tolist(),
                 "verbose": -9,
                 "verb_log": 0,
                 "verb_disp": 0,
@@ -78,24 +89,27 @@ def train_command(
                 "tolflatfitness": np.inf,
                 "tolstagnation": np.inf,
             }
-            es = cma.CMAEvolutionStrategy(x0, cfg.init_std, options)
+            es = cma.CMAEvolutionStrategy(held[dims], cfg.init_std, options)
         history: list[dict] = []
         env_steps = 0
         for it in range(cfg.num_iterations):
             t0 = time.perf_counter()
-            candidates = np.asarray(es.ask())
+            samples = np.asarray(es.ask())
+            candidates = np.tile(held, (len(samples), 1))
+            candidates[:, dims] = samples
             fitness, stats = _episodes(env, cfg, reward_fn, candidates)
             t1 = time.perf_counter()
-            es.tell(list(candidates), (-fitness).tolist())
+            es.tell(list(samples), (-fitness).tolist())
             env_steps += cfg.num_envs * cfg.episode_length
             stats.update(iteration=it, rollout_s=t1 - t0, update_s=time.perf_counter() - t1)
             history.append(stats)
             if progress is not None:
                 progress(it + 1, cfg.num_iterations, stats)
         action = np.zeros(env.num_actions)
-        action[:N_COMMANDS] = es.result.xfavorite
+        action[:N_COMMANDS] = held
+        action[dims] = es.result.xfavorite
         spread = np.zeros(env.num_actions)
-        spread[:N_COMMANDS] = es.result.stds
+        spread[dims] = es.result.stds
         meta = {
             "config": cfg.to_dict(),
             "seed": seed,
@@ -105,7 +119,8 @@ def train_command(
             "action_std": spread.tolist(),
         }
         policy = Policy.constant(action, meta)
-        return TrainResult(policy, env_steps, time.perf_counter() - start, history, {"es": es})
+        state = {"es": es, "held": held, "searched": dims}
+        return TrainResult(policy, env_steps, time.perf_counter() - start, history, state)
     finally:
         env.close()
 

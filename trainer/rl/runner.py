@@ -12,6 +12,7 @@ import contextlib
 import copy
 import io
 import time
+from collections.abc import Sequence
 
 import numpy as np
 import torch
@@ -67,15 +68,18 @@ def train_policy(
     progress: ProgressFn | None = None,
     resume: dict | None = None,
     initial_action: np.ndarray | None = None,
+    searched: Sequence[int] | None = None,
 ) -> TrainResult:
     """A new policy trained from scratch (fresh weights, fresh environments) on ``reward_fn``.
 
     With ``resume`` (a previous result's ``state``) training continues from that policy instead: the PbRL
     baseline keeps one policy across reward updates. The environments are fresh either way.
     ``initial_action`` is the fresh policy's starting mean action (default 0, the controller's nominal gait).
+    ``searched``: the gait commands the command search moves (``feature_commands(task)``: those of the
+    features the reward judges; default all); PPO's state-dependent policy sets every action.
     """
     if cfg.learner == "command":
-        return train_command(cfg, reward_fn, seed, progress, resume, initial_action)
+        return train_command(cfg, reward_fn, seed, progress, resume, initial_action, searched)
     return _train_ppo(cfg, reward_fn, seed, progress, resume, initial_action)
 
 
