@@ -268,7 +268,7 @@ class QuadrupedEnv:
         v_head = rotate_back(rot_z(yaw), np.where(finite[:, None], qvel[:, 0:3], 0.0))
 
         touch = self._out_sensor.max(axis=1)
-        foot_contact = touch[:, 0:4] > self.contact_threshold
+        foot_contact = self.substep_contacts.any(axis=1)
         body_touch = touch[:, 4:] > 1.0
         step_time = self.episode_step * self.dt
         features = self.extractor.update(step_time, foot_contact, height, np.degrees(-pitch))
@@ -317,6 +317,11 @@ class QuadrupedEnv:
             parts += [np.sin(angle), np.cos(angle)]
         obs = np.concatenate(parts, axis=1)
         return np.nan_to_num(np.clip(obs, -100.0, 100.0), nan=0.0)
+
+    @property
+    def substep_contacts(self) -> np.ndarray:
+        """Foot contacts LF, RF, LH, RH at each physics step of the last policy step (N, decimation, 4)."""
+        return self._out_sensor[:, :, 0:4] > self.contact_threshold
 
     def privileged(self, features: np.ndarray) -> np.ndarray:
         valid = ~np.isnan(features)
