@@ -54,8 +54,8 @@ class ExperimentConfig:
     every environment and step against each of them, about 0.1 ms per partner and step on 2 cores."""
     rd_every: int = 8
     """R_D scores D against the partners on every rd_every-th step of an episode only, paying rd_every times its
-    value there (``DiscriminabilityReward``): on this machine 6.5 instead of 37 ms per step of 256 robots against
-    24 partners, with the same episode return to 0.1 % (docs/benchmarks.md)."""
+    value there (``DiscriminabilityReward``): on this machine 1.9 instead of 11.7 ms per step of 256 robots against
+    24 partners, with the same episode return to 0.5 % (docs/benchmarks.md)."""
     seed_design: str = "stratified"
     """How the archive's seed commands are drawn: "stratified" (a Latin hypercube on the task's features),
     "corners" (the command box's corners, then a Latin hypercube) or "uniform" (independent draws, the design
