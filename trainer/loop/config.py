@@ -54,7 +54,7 @@ class ExperimentConfig:
     every environment and step against each of them, about 0.1 ms per partner and step on 2 cores."""
     rd_every: int = 8
     """R_D scores D against the partners on every rd_every-th step of an episode only, paying rd_every times its
-    value there (``DiscriminabilityReward``): on this machine 1.9 instead of 11.7 ms per step of 256 robots against
+    value there (``DiscriminabilityReward``): on this machine 1.8 instead of 11.7 ms per step of 256 robots against
     24 partners, with the same episode return to 0.5 % (docs/benchmarks.md)."""
     seed_design: str = "stratified"
     """How the archive's seed commands are drawn: "stratified" (a Latin hypercube on the task's features),
