@@ -53,6 +53,11 @@ def _held_command(policy: Policy) -> list[float] | None:
     return np.round(policy(np.zeros((1, policy.meta["num_obs"])))[0, :N_COMMANDS], 4).tolist()
 
 
+def _episodes_per_candidate(cfg: LagrangianPPOConfig) -> int | None:
+    """How many episodes score each command of the command search (None: PPO has no candidates)."""
+    return cfg.episodes_per_candidate if cfg.learner == "command" else None
+
+
 def bench_train(
     preset: str,
     task_name: str,
@@ -85,7 +90,7 @@ def bench_train(
         "num_envs": cfg.num_envs,
         "iterations": cfg.num_iterations,
         "reward": reward,
-        "episodes_per_candidate": cfg.episodes_per_candidate if cfg.learner == "command" else None,
+        "episodes_per_candidate": _episodes_per_candidate(cfg),
         "wall_s": round(result.wall_s, 2),
         "env_steps": result.env_steps,
         "env_steps_per_s": round(result.env_steps / result.wall_s, 1),
@@ -239,7 +244,7 @@ def bench_precision(
     cfg = get_preset(preset, num_iterations=iterations)
     reward = reward or perfect_reward_kind(cfg.learner)
     target_reward(get_task(names[0]), reward)  # and so does a bad reward
-    setting = (preset, cfg.num_iterations, reward, cfg.episodes_per_candidate if cfg.learner == "command" else None)
+    setting = (preset, cfg.num_iterations, reward, _episodes_per_candidate(cfg))
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / "precision.json"
     runs: list[dict] = json.loads(path.read_text())["runs"] if path.exists() else []

@@ -70,8 +70,11 @@ class FeatureExtractor:
 def policy_features(step_features: np.ndarray) -> np.ndarray:
     """f(pi): mean over the time axis (-2) of per-step features (..., T, 6), skipping unmeasured steps."""
     valid = ~np.isnan(step_features)
-    total = np.where(valid, step_features, 0.0).sum(axis=-2)
-    count = valid.sum(axis=-2)
+    return measured_mean(np.where(valid, step_features, 0.0).sum(axis=-2), valid.sum(axis=-2))
+
+
+def measured_mean(total: np.ndarray, count: np.ndarray) -> np.ndarray:
+    """Means from sums over measured steps and their counts; NaN where a feature was never measured."""
     return np.where(count > 0, total / np.maximum(count, 1), np.nan)
 
 

@@ -12,7 +12,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from trainer.features.extractor import d_pref
+from trainer.features.extractor import d_pref, measured_mean
 from trainer.features.tasks import Task
 from trainer.rl.config import TARGET_REWARDS
 from trainer.sim.env import StepBatch
@@ -62,8 +62,7 @@ class EpisodeTargetReward:
         reward = np.zeros(len(f))
         done = np.flatnonzero(batch.done)
         if len(done):
-            count = self._count[done]
-            mean = np.where(count > 0, self._sum[done] / np.maximum(count, 1), np.nan)
+            mean = measured_mean(self._sum[done], self._count[done])
             reward[done] = -(batch.episode_step[done] + 1) * d_pref(mean, self.task)
         return reward
 
