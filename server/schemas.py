@@ -22,6 +22,9 @@ class ExperimentCreate(BaseModel):
     seed: int = 0
     max_queries: int = Field(500, ge=1, le=100_000)
     queries_per_iteration: int = Field(10, ge=1, le=1000)
+    seed_queries: int | None = Field(
+        None, ge=0, le=1000, description="queries between seed policies before iteration 1 (default: one batch)"
+    )
     access_code: str | None = Field(None, max_length=100)
 
 

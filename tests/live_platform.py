@@ -53,7 +53,7 @@ class Platform:
         )
 
     def experiment(self, **body) -> int:
-        body = {"preset": "tiny", "max_queries": 10, "queries_per_iteration": 5, **body}
+        body = {"preset": "tiny", "max_queries": 10, "queries_per_iteration": 5, "seed_queries": 0, **body}
         r = self.http.post("/api/v1/experiments", json=body, headers=AUTH)
         assert r.status_code == 201, r.text
         eid = r.json()["id"]

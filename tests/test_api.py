@@ -56,6 +56,7 @@ def test_researcher_endpoints_need_the_token(client, headers):
         ({"preset": "huge"}, "choose one of: tiny, fast, paper"),
         ({"annotator": "gpt"}, "annotator"),
         ({"max_queries": 0}, "max_queries"),
+        ({"seed_queries": 46}, "exceeds the 45 pairs of 10 seeds"),
         ({"colour": "red"}, "colour"),
     ],
 )

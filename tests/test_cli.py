@@ -94,7 +94,9 @@ def test_bad_task_and_preset_are_clear_errors():
 
 def test_run_resume_and_report(tmp_path):
     out = tmp_path / "run"
-    args = ("run", "--method", "dapper", "--preset", "tiny", "--max-queries", "10", "--out", str(out))
+    # 5 queries between seeds, then one iteration of 5.
+    args = ("run", "--method", "dapper", "--preset", "tiny", "--max-queries", "10", "--queries-per-iteration", "5")
+    args += ("--out", str(out))
     proc = _dapper(*args)
     assert proc.returncode == 0, proc.stderr
     summary = json.loads(proc.stdout)
@@ -125,6 +127,8 @@ def test_sweep_runs_each_combination(tmp_path):
         "3",
         "--max-queries",
         "10",
+        "--queries-per-iteration",
+        "5",
         "--jobs",
         "2",
         "--out",

@@ -28,6 +28,8 @@ ITERATION_KEYS = {
 
 
 def tiny(method: str, max_queries: int = 20, **kw) -> ExperimentConfig:
+    """No seed queries unless a test asks for them: most tests count a policy-to-policy run's queries by
+    iterations of 5."""
     return ExperimentConfig(
         method=method,
         preset="tiny",
@@ -35,13 +37,13 @@ def tiny(method: str, max_queries: int = 20, **kw) -> ExperimentConfig:
         nthread=2,
         seed_policies=6,
         queries_per_iteration=5 if method.startswith("dapper") else 10,
-        **kw,
+        **({"seed_queries": 0} | kw),
     )
 
 
 @pytest.mark.parametrize("method", sorted(METHODS))
 def test_every_method_runs_two_iterations(method, tmp_path):
-    cfg = tiny(method, max_queries=10 if method.startswith("dapper") else 20)
+    cfg = tiny(method, max_queries=13 if method.startswith("dapper") else 20, seed_queries=None)
     summary = run_experiment(cfg, tmp_path)
     iterations = read_jsonl(tmp_path / "iterations.jsonl")
     queries = read_jsonl(tmp_path / "queries.jsonl")
@@ -67,7 +69,13 @@ def test_every_method_runs_two_iterations(method, tmp_path):
     pairs = [frozenset((q["policy_x"], q["policy_i"])) for q in queries]
     if METHODS[method].policy_to_policy:
         assert len(set(pairs)) == len(pairs)  # no pair asked twice
-        assert all(q["policy_i"] == f"it-{q['iteration']:04d}" != q["policy_x"] for q in queries)
+        # Iteration 0: one batch of N (5) between seeds, before the first policy; its queries count.
+        seed_rows = [q for q in queries if q["iteration"] == 0]
+        assert len(seed_rows) == 5 and iterations[0]["queries_before"] == 5
+        assert all(q["policy_x"].startswith("seed-") and q["policy_i"].startswith("seed-") for q in seed_rows)
+        learned = [q for q in queries if q["iteration"] > 0]
+        assert [len([q for q in learned if q["iteration"] == i]) for i in (1, 2)] == [5, 3]
+        assert all(q["policy_i"] == f"it-{q['iteration']:04d}" != q["policy_x"] for q in learned)
     else:
         assert all(q["policy_x"] == q["policy_i"] and q["episode_x"] != q["episode_i"] for q in queries)
     for it in iterations:
@@ -86,21 +94,23 @@ def test_json_safe_turns_non_finite_numbers_into_none():
 
 
 def test_interrupted_run_resumes_as_if_uninterrupted(tmp_path):
-    whole = run_experiment(tiny("dapper", max_queries=15), tmp_path / "whole")
+    whole = run_experiment(tiny("dapper", max_queries=18, seed_queries=3), tmp_path / "whole")
     part = tmp_path / "part"
-    run_experiment(tiny("dapper", max_queries=5), part)
+    run_experiment(tiny("dapper", max_queries=2, seed_queries=3), part)  # stopped within the seed queries
+    assert read_jsonl(part / "queries.jsonl") == read_jsonl(tmp_path / "whole" / "queries.jsonl")[:2]
+    run_experiment(tiny("dapper", max_queries=8, seed_queries=3), part)
     # Fake a crash in the middle of iteration 2: half a line in each log and iteration 2's archive entry.
     with (part / "iterations.jsonl").open("a") as fh:
         fh.write('{"iteration": 2, "d_pr')
     with (part / "queries.jsonl").open("a") as fh:
         fh.write(json.dumps({"iteration": 2, "y": 1.0}) + "\n")
-    exp = Experiment(tiny("dapper", max_queries=15), part)
-    assert len(exp.iterations) == 1 and len(exp.queries) == 5
+    exp = Experiment(tiny("dapper", max_queries=18, seed_queries=3), part)
+    assert len(exp.iterations) == 1 and len(exp.queries) == 8
     resumed = exp.run()
     ours, theirs = read_jsonl(part / "iterations.jsonl"), read_jsonl(tmp_path / "whole" / "iterations.jsonl")
     assert [it["d_pref"] for it in ours] == [it["d_pref"] for it in theirs]
     assert read_jsonl(part / "queries.jsonl") == read_jsonl(tmp_path / "whole" / "queries.jsonl")
-    assert resumed["queries"] == whole["queries"] == 15
+    assert resumed["queries"] == whole["queries"] == 18
 
 
 def test_a_stored_run_opened_read_only_refits_the_same_r_h_and_writes_nothing(tmp_path):
@@ -169,14 +179,16 @@ def test_the_run_standardises_r_d_when_asked(standardise, tmp_path):
 def test_variants_are_named_apart_from_their_method(tmp_path):
     specs = sweep_specs(ExperimentConfig(beta=0.9), ["dapper"], [0.3], [1], tmp_path)
     assert Path(specs[0].out).name == "dapper_medium_s1_beta0.9"
-    base = {"method": "dapper", "threshold": 0.3, "task": "posture", "preset": "fast"}
-    stored_before = {"beta": 0.6, "alpha": 1e-3}  # stored before seed_design and init_spread
-    assert Run(tmp_path, base | stored_before, [], {}).label == "dapper (α=0.001, uniform seeds, start ±0.0)"
-    today = Run(tmp_path, base | {"alpha": 5.0, "seed_design": "stratified", "init_spread": 0.5}, [], {})
-    neutral = Run(tmp_path, base | {"alpha": 5.0, "seed_design": "stratified", "init_spread": 0.0}, [], {})
+    base = {"method": "dapper", "threshold": 0.3, "task": "posture", "preset": "fast", "seed_policies": 10}
+    stored_before = {"beta": 0.6, "alpha": 1e-3}  # stored before seed_design, seed_queries and init_spread
+    before = "dapper (α=0.001, uniform seeds, 0 seed queries, R_H without ties, start ±0.0)"
+    assert Run(tmp_path, base | stored_before, [], {}).label == before
+    now = {"alpha": 5.0, "seed_design": "corners", "seed_queries": 10, "ties": True}
+    today = Run(tmp_path, base | now | {"init_spread": 0.5}, [], {})
+    neutral = Run(tmp_path, base | now | {"init_spread": 0.0}, [], {})
     assert (today.label, neutral.label) == ("dapper", "dapper (start ±0.0)")
     baseline = base | stored_before | {"method": "baseline"}  # it samples no partners from no seeds
-    assert Run(tmp_path, baseline, [], {}).label == "baseline (start ±0.0)"
+    assert Run(tmp_path, baseline, [], {}).label == "baseline (R_H without ties, start ±0.0)"
     assert colour(neutral.label) != colour("dapper")
 
 
@@ -202,6 +214,8 @@ def test_ex3_curves_group_dapper_runs_by_one_parameter(tmp_path):
         ("max_queries", 0, "max_queries must be at least 1"),
         ("init_spread", 2.0, "init_spread must be in"),
         ("seed_design", "grid", "choose one of: stratified, uniform, corners"),
+        ("seed_queries", 46, "exceeds the 45 pairs of 10 seeds"),
+        ("seed_queries", -1, "seed_queries must be at least 0"),
     ],
 )
 def test_bad_choices_are_named(field, value, message):

@@ -14,7 +14,7 @@ from trainer.features import d_pref, get_task
 from trainer.preference.commands import FEATURE_ACTION, SEED_COMMAND_RANGE, seed_commands
 from trainer.preference.discriminator import Discriminator, DiscriminatorConfig
 from trainer.preference.features import task_inputs
-from trainer.preference.reward_model import PreferencePairs, PreferenceRewardModel
+from trainer.preference.reward_model import PreferencePairs, PreferenceRewardConfig, PreferenceRewardModel
 from trainer.preference.rewards import CombinedReward, DiscriminabilityReward, DistanceReward
 from trainer.preference.sampler import QuerySampler
 from trainer.sim.env import StepBatch
@@ -85,6 +85,30 @@ def test_reward_model_ignores_cant_decide_and_is_standardised():
     assert abs(r.mean()) < 0.1 and r.std() == pytest.approx(1.0, abs=0.1)
     box[:10, 1] = np.nan  # an unmeasured task feature gets the box average, 0
     assert np.all(model.step_reward(box)[:10] == 0.0)
+
+
+def constant(height: float, incline: float) -> np.ndarray:
+    """A posture trajectory (T, 6) that holds one point."""
+    f = np.tile([height, incline, 0.4, 50.0, 50.0, 0.0], (T, 1))
+    return f
+
+
+def test_a_tie_holds_two_returns_together_that_decided_labels_leave_apart():
+    """A (50 cm) and B (35 cm) both beat C (62 cm, 8 deg), A beats D (55 cm), D ties with B. From the decided
+    labels alone R_H extrapolates "lower is better" and puts B, the lowest, far above D; fitted with the tie,
+    B and D get the same return and C stays the worst."""
+    a, b, c, d = constant(50, 0), constant(35, 0), constant(62, 8), constant(55, 0)
+    pairs = PreferencePairs(np.stack([a, b, a, d]), np.stack([c, c, d, b]), np.array([1.0, 1.0, 1.0, 0.5]))
+    for seed in range(3):
+        model = PreferenceRewardModel(POSTURE, seed, PreferenceRewardConfig(ties=True))
+        stats = model.fit(pairs)
+        assert stats["pairs"] == 4 and stats["accuracy"] == 1.0  # accuracy counts the decided labels
+        r_a, r_b, r_c, r_d = model.returns(np.stack([a, b, c, d]))
+        assert min(r_a, r_b, r_d) > r_c and abs(r_b - r_d) < 0.1 * (r_a - r_c)
+        model = PreferenceRewardModel(POSTURE, seed)
+        assert model.fit(pairs)["pairs"] == 3
+        r_a, r_b, r_c, r_d = model.returns(np.stack([a, b, c, d]))
+        assert r_b - r_d > 0.5 * (r_a - r_c) and r_b > r_a
 
 
 def test_reward_model_is_reproducible_from_its_seed():

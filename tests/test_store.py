@@ -215,7 +215,7 @@ def test_the_loop_runs_on_answers_that_arrive_through_the_database(db, tmp_path)
         cfg = ExperimentConfig(
             method="dapper",
             preset="tiny",
-            max_queries=8,
+            max_queries=12,  # 4 between seeds first, then 4 per iteration
             queries_per_iteration=4,
             seed_policies=4,
             nthread=2,
@@ -227,7 +227,8 @@ def test_the_loop_runs_on_answers_that_arrive_through_the_database(db, tmp_path)
     finally:
         stop.set()
         thread.join()
-    assert summary["iterations"] == 2 and summary["queries"] == 8
+    assert summary["iterations"] == 2 and summary["queries"] == 12
+    assert [q["iteration"] for q in run.queries] == [0] * 4 + [1] * 4 + [2] * 4
     assert sorted(q["y"] for q in run.queries) == sorted(answered)
     with db.session() as s:
-        assert s.scalar(select(func.count()).select_from(QueryRecord).where(QueryRecord.closed)) == 8
+        assert s.scalar(select(func.count()).select_from(QueryRecord).where(QueryRecord.closed)) == 12

@@ -46,10 +46,22 @@ def _experiment_args(p: argparse.ArgumentParser, many: bool) -> None:
     )
     p.add_argument(
         "--seed-design",
-        default="stratified",
+        default="corners",
         choices=SEED_DESIGNS,
-        help="where the archive's seed policies sit: a Latin hypercube on the task's features (default), the "
-        "command box's corners first, or independent uniform draws",
+        help="where the archive's seed policies sit: the command box's corners first, then a Latin hypercube "
+        "(default), a Latin hypercube on the task's features only, or independent uniform draws",
+    )
+    p.add_argument(
+        "--no-ties",
+        dest="ties",
+        action="store_false",
+        help='R_H learns from decided labels only, as the paper (default: also from "can\'t decide", as equal)',
+    )
+    p.add_argument(
+        "--seed-queries",
+        type=int,
+        default=None,
+        help="queries between pairs of seed policies before iteration 1 (default: one batch of N; 0: none)",
     )
     p.add_argument(
         "--ppo-iterations",
@@ -131,6 +143,8 @@ def _config(args: argparse.Namespace, **fields: object):
         standardise_diversity=args.standardise_diversity,
         init_spread=args.init_spread,
         seed_design=args.seed_design,
+        seed_queries=args.seed_queries,
+        ties=args.ties,
         ppo_iterations=args.ppo_iterations,
         **fields,
     ).validated()

@@ -97,7 +97,8 @@ def next_query(
     in_batch = session.scalar(queries.where(QueryRecord.iteration == query.iteration))
     # The worker inserts a batch's queries as their clips are rendered: count the batch as planned.
     earlier = session.scalar(queries.where(QueryRecord.iteration < query.iteration))
-    planned = min(experiment.config.get("queries_per_iteration", in_batch), experiment.max_queries - earlier)
+    size = "seed_queries" if query.iteration == 0 else "queries_per_iteration"  # iteration 0: between seeds
+    planned = min(experiment.config.get(size, in_batch), experiment.max_queries - earlier)
     x_url, i_url = _clip_url(session, query.clip_x_id), _clip_url(session, query.clip_i_id)
     return NextQuery(
         query_id=query.id,

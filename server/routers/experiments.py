@@ -74,6 +74,7 @@ def create_experiment(body: ExperimentCreate, session: SessionDep) -> Experiment
             seed=body.seed,
             max_queries=body.max_queries,
             queries_per_iteration=body.queries_per_iteration,
+            seed_queries=body.seed_queries,
         ).validated()
     except ValueError as err:
         raise HTTPException(422, str(err)) from None

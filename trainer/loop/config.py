@@ -45,6 +45,12 @@ class ExperimentConfig:
     deadlock_breaker: bool = True
     """While D has not seen both kinds of label (all "can't decide" so far, or none), DAPPER's R_D falls back to
     Ours-DM's distance term, the label-free diversity push that broke every deadlock in the cartoon study."""
+    ties: bool = True
+    """R_H also fits "can't decide" labels, as equal returns (y = 0.5, B-Pref's equal labels); False: decided
+    labels only, as the paper. At a threshold a tie says two trajectories are close in preference, which decided
+    labels alone never say: fitted on those only, R_H is a slope from the losers to the winners whose optimum
+    lies on the edge of the box, and a learner that reaches R_H's optimum goes there every iteration
+    (docs/results/README.md)."""
     reward_scale: float = 0.15
     """r is scaled to the stand-in reward's size, which the PPO presets were tuned on. With R_H fitted on 400
     threshold-0 labels (nearly -d_pref), a fast-preset policy reached d_pref 0.038 at satisfaction 0.95 with
@@ -56,7 +62,13 @@ class ExperimentConfig:
     """R_D scores D against the partners on every rd_every-th step of an episode only, paying rd_every times its
     value there (``DiscriminabilityReward``): on this machine 1.8 instead of 11.7 ms per step of 256 robots against
     24 partners, with the same episode return to 0.5 % (docs/benchmarks.md)."""
-    seed_design: str = "stratified"
+    seed_queries: int | None = None
+    """Queries between pairs of archive seeds before iteration 1 (iteration 0 in ``queries.jsonl``, counted like
+    every other query); None: one batch of N (fewer if the seeds have fewer pairs), 0 for methods without an
+    archive. The untrained R_H sends every from-scratch policy to one spot, often less than a threshold in d_pref
+    from every seed; seeds spread over the box differ by more among themselves, so R_H and D start from labels
+    of both kinds (docs/results/README.md)."""
+    seed_design: str = "corners"
     """How the archive's seed commands are drawn: "stratified" (a Latin hypercube on the task's features),
     "corners" (the command box's corners, then a Latin hypercube) or "uniform" (independent draws, the design
     before 2026-12-14); ``seed_commands``."""
@@ -78,6 +90,8 @@ class ExperimentConfig:
     """Fields a resumed run may change."""
     ADDED_LATER: ClassVar[dict[str, object]] = {
         "rd_every": 1,
+        "seed_queries": 0,
+        "ties": False,
         "seed_design": "uniform",
         "init_spread": 0.0,
         "standardise_diversity": False,
@@ -106,6 +120,8 @@ class ExperimentConfig:
                 raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
         if self.seed_design not in SEED_DESIGNS:
             raise ValueError(f"unknown seed_design {self.seed_design!r}; choose one of: {', '.join(SEED_DESIGNS)}")
+        if self.seed_queries is not None and self.seed_queries < 0:
+            raise ValueError(f"seed_queries must be at least 0, got {self.seed_queries}")
         if self.rd_every < 1:
             raise ValueError(f"rd_every must be at least 1, got {self.rd_every}")
         if not 0.0 <= self.init_spread <= 1.0:
@@ -117,20 +133,42 @@ class ExperimentConfig:
             seeds = 10 if ppo.action_space == "gait" else 0
         if seeds and ppo.action_space != "gait":
             raise ValueError("seed_policies needs the gait action space (they are fixed gait commands); use 0")
-        return replace(self, threshold=threshold, seed_policies=seeds)
+        seed_queries = self.seed_queries
+        if seed_queries is None:
+            seed_queries = _default_seed_queries(self.method, seeds, self.queries_per_iteration)
+        elif seed_queries > seeds * (seeds - 1) // 2 and get_method(self.method).policy_to_policy:
+            raise ValueError(
+                f"seed_queries {seed_queries} exceeds the {seeds * (seeds - 1) // 2} pairs of {seeds} seeds"
+            )
+        return replace(self, threshold=threshold, seed_policies=seeds, seed_queries=seed_queries)
 
     def to_dict(self) -> dict:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
-VARIANT_FIELDS = ("alpha", "beta", "seed_design", "standardise_diversity", "init_spread", "ppo_iterations")
+def _default_seed_queries(method: str, seed_policies: int, queries_per_iteration: int) -> int:
+    if not get_method(method).policy_to_policy:
+        return 0
+    return min(queries_per_iteration, seed_policies * (seed_policies - 1) // 2)
+
+
+VARIANT_FIELDS = (
+    "alpha",
+    "beta",
+    "seed_design",
+    "seed_queries",
+    "ties",
+    "standardise_diversity",
+    "init_spread",
+    "ppo_iterations",
+)
 """Hyper-parameters that make a run a variant of its method when they differ from the defaults."""
 
 
 def uses(method: Method, field: str) -> bool:
     """Whether a method's runs depend on a ``VARIANT_FIELDS`` hyper-parameter: only policy-to-policy methods
     sample partners (alpha) from seeded archives (seed_design), only methods with an R_D weigh it (beta)."""
-    if field in ("alpha", "seed_design"):
+    if field in ("alpha", "seed_design", "seed_queries"):
         return method.policy_to_policy
     if field in ("beta", "standardise_diversity"):
         return method.diversity is not None
@@ -142,11 +180,10 @@ def variant(config: dict) -> dict[str, object]:
     that its method uses."""
     cfg = ExperimentConfig.from_stored(config)
     method = get_method(cfg.method)
-    return {
-        k: getattr(cfg, k)
-        for k in VARIANT_FIELDS
-        if uses(method, k) and getattr(cfg, k) != getattr(ExperimentConfig, k)
-    }
+    defaults = {k: getattr(ExperimentConfig, k) for k in VARIANT_FIELDS}
+    if cfg.seed_policies is not None:  # stored configs hold the resolved number
+        defaults["seed_queries"] = _default_seed_queries(cfg.method, cfg.seed_policies, cfg.queries_per_iteration)
+    return {k: getattr(cfg, k) for k in VARIANT_FIELDS if uses(method, k) and getattr(cfg, k) != defaults[k]}
 
 
 def json_safe(value):

@@ -10,7 +10,9 @@ Iteration 1 needs partners: the archive is seeded with ``seed_policies`` fixed g
 controller's range on the task's features (a Latin hypercube, ``seed_commands``, unless ``seed_design`` says
 "uniform"; no training, only their rollouts are stored). Without a seeded archive the simulated annotator
 answered "can't decide" to everything and every run deadlocked (in a feature-space model of the loop); a seeded archive
-also lets iteration 1 ask N distinct pairs.
+also lets iteration 1 ask N distinct pairs. Before iteration 1, ``seed_queries`` pairs of seeds are asked
+(iteration 0 in ``queries.jsonl``, no line in ``iterations.jsonl``), so that the first policy already learns
+from decided labels.
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ from trainer.loop.methods import Method, get_method
 from trainer.preference.archive import ArchiveEntry, PolicyArchive, seed_policy, write_json_atomic
 from trainer.preference.commands import feature_commands, random_command, seed_commands
 from trainer.preference.discriminator import Discriminator
-from trainer.preference.reward_model import PreferencePairs, PreferenceRewardModel
+from trainer.preference.reward_model import PreferencePairs, PreferenceRewardConfig, PreferenceRewardModel
 from trainer.preference.rewards import CombinedReward, DiscriminabilityReward, DistanceReward
 from trainer.preference.sampler import QuerySampler
 from trainer.rl.config import LagrangianPPOConfig, get_preset
@@ -127,6 +129,7 @@ class Experiment:
         self._started = time.perf_counter()
         if self.method.policy_to_policy:
             self._seed_archive()
+            self._ask_seed_queries()
         while not self.finished():
             self.run_iteration(len(self.iterations) + 1)
         summary = run_summary(self.cfg, self.iterations, self.queries, self._wall())
@@ -145,6 +148,30 @@ class Experiment:
             f_pi = np.nanmean(rollout.episode_features, axis=0)
             entry = ArchiveEntry(f"seed-{k:02d}", "seed", 0, named(f_pi), float(d_pref(f_pi, self.task)))
             self.archive.add(entry, policy, rollout)
+
+    def _ask_seed_queries(self) -> None:
+        """Iteration 0: ``seed_queries`` distinct seed pairs drawn uniformly (D knows nothing yet), sides and
+        episodes at random, as many as ``max_queries`` leaves; a resumed run asks the rest of the same draw."""
+        have = sum(q["iteration"] == 0 for q in self.queries)
+        n = min(self.cfg.seed_queries - have, self.cfg.max_queries - self.total_queries)
+        if n <= 0:
+            return
+        self.progress({"phase": "query collection", "iteration": 0, "queries": self.total_queries})
+        rng = np.random.default_rng(self._seed("queries", 0))
+        seeds = self.archive.ids("seed")
+        pairs = [(a, b) for k, a in enumerate(seeds) for b in seeds[k + 1 :]]
+        picks = rng.choice(len(pairs), size=self.cfg.seed_queries, replace=False)
+        flips, draws = rng.random(len(picks)) < 0.5, rng.random((len(picks), 2))
+        queries = []
+        for k in range(have, have + n):
+            x, i = pairs[picks[k]][::-1] if flips[k] else pairs[picks[k]]
+            bank_x, bank_i = self.archive.features(x), self.archive.features(i)
+            ex, ei = int(draws[k, 0] * len(bank_x)), int(draws[k, 1] * len(bank_i))
+            queries.append(Query(k, 0, x, ex, i, ei, bank_x[ex], bank_i[ei]))
+        answers = self._collect(queries)
+        rows = [query_row(q, answers[q.query_id], self.task) for q in queries]
+        append_jsonl(self.out / "queries.jsonl", rows)
+        self.queries.extend(rows)
 
     def _labelled_pairs(self, upto: int) -> PreferencePairs:
         rows = [q for q in self.queries if q["iteration"] <= upto]
@@ -176,7 +203,9 @@ class Experiment:
         return self._fit_reward_model(self._labelled_pairs(upto), upto)
 
     def _fit_reward_model(self, pairs: PreferencePairs, upto: int) -> tuple[PreferenceRewardModel, dict]:
-        reward_model = PreferenceRewardModel(self.task, self._seed("reward-model"))
+        reward_model = PreferenceRewardModel(
+            self.task, self._seed("reward-model"), PreferenceRewardConfig(ties=self.cfg.ties)
+        )
         if not len(pairs.y):
             return reward_model, {}
         unlabelled = self._unlabelled_pairs(upto) if self.method.pseudo_labels else None

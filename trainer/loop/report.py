@@ -33,6 +33,8 @@ VARIANT_NAMES = {
     "alpha": "α={}",
     "beta": "β={}",
     "seed_design": "{} seeds",
+    "seed_queries": "{} seed queries",
+    "ties": "R_H without ties",
     "standardise_diversity": "R_D standardised",
     "init_spread": "start ±{}",
     "ppo_iterations": "J={}",

@@ -48,7 +48,10 @@ def sweep_specs(
                 cfg = replace(base, method=method, threshold=threshold, seed=seed).validated()
                 name = "_".join(
                     [method, threshold_label(cfg.threshold), f"s{seed}"]
-                    + [k if v is True else f"{k}{v}" for k, v in variant(cfg.to_dict()).items()]
+                    + [
+                        k if v is True else f"no-{k}" if v is False else f"{k}{v}"
+                        for k, v in variant(cfg.to_dict()).items()
+                    ]
                 )
                 specs.append(RunSpec(cfg, str(root / name)))
     return specs

@@ -2,7 +2,8 @@
 
 Bradley-Terry compares trajectory returns; a return here is the mean of the per-step reward over the valid steps
 (the sum divided by its length), which is the paper's sum at a fixed temperature and keeps trajectories that
-fell early comparable. Only y in {0, 1} trains R_H (Eq. proposed_preference_loss); "can't decide" trains D.
+fell early comparable. The paper trains R_H on y in {0, 1} only (Eq. proposed_preference_loss); with ``ties`` a
+"can't decide" is fitted too, as equal returns (target 0.5, B-Pref's equal labels).
 
 The model is refitted from fresh weights after every reward update with a seed, so a resumed run reproduces an
 uninterrupted one, and its per-step reward is standardised by its mean and spread over the whole normalised
@@ -38,6 +39,8 @@ class PreferenceRewardConfig:
     crop_window: int = 5
     crop_range: int = 5
     """SURF's temporal cropping: each side is cut to a random window of T - 2*window +- range steps."""
+    ties: bool = False
+    """Fit "can't decide" too, as y = 0.5."""
 
 
 def mlp(inputs: int, hidden: tuple[int, ...], outputs: int) -> nn.Sequential:
@@ -120,7 +123,7 @@ class PreferenceRewardModel:
         temporal cropping for both kinds of pair.
         """
         c = self.cfg
-        decided = np.isin(pairs.y, (0.0, 1.0))
+        decided = np.isin(pairs.y, (0.0, 0.5, 1.0) if c.ties else (0.0, 1.0))
         stats = {"pairs": int(decided.sum()), "loss": None, "accuracy": None, "pseudo_labels": 0.0}
         if not decided.any():
             return stats
@@ -153,7 +156,9 @@ class PreferenceRewardModel:
         with torch.no_grad():
             logits = self._logits(xi, xv, ii, iv, crop=False)
             stats["loss"] = float(bce(logits, y))
-            stats["accuracy"] = float(((logits > 0).float() == y).float().mean())
+            firm = y != 0.5
+            if firm.any():
+                stats["accuracy"] = float(((logits[firm] > 0).float() == y[firm]).float().mean())
         stats["pseudo_labels"] = float(np.mean(pseudo_share)) if pseudo_share else 0.0
         self._update_normaliser()
         return stats
