@@ -7,12 +7,12 @@ queries and its line are written only once its labels are in, each iteration dra
 interrupted anywhere and started again with the same directory continues exactly as if it had not stopped.
 
 Iteration 1 needs partners: the archive is seeded with ``seed_policies`` fixed gait commands spread over the
-controller's range on the task's features (a Latin hypercube, ``seed_commands``, unless ``seed_design`` says
-"uniform"; no training, only their rollouts are stored). Without a seeded archive the simulated annotator
+controller's range on the task's features (by default its corners, then a Latin hypercube; ``seed_commands``
+and ``seed_design``; no training, only their rollouts are stored). Without a seeded archive the simulated annotator
 answered "can't decide" to everything and every run deadlocked (in a feature-space model of the loop); a seeded archive
 also lets iteration 1 ask N distinct pairs. Before iteration 1, ``seed_queries`` pairs of seeds are asked
 (iteration 0 in ``queries.jsonl``, no line in ``iterations.jsonl``), so that the first policy already learns
-from decided labels.
+from labels.
 """
 
 from __future__ import annotations
@@ -195,9 +195,9 @@ class Experiment:
         return PreferencePairs(np.concatenate(fx), np.concatenate(fi), np.full(sum(len(f) for f in fx), np.nan))
 
     def reward_model(self, upto: int) -> tuple[PreferenceRewardModel, dict]:
-        """R_H fitted on the labels of iterations 1..upto, and its fit statistics (none before any label).
+        """R_H fitted on the labels of iterations 0..upto (0: between seeds), and its fit statistics.
 
-        The same initial weights at every update: before any decided label R_H stays one fixed random function,
+        The same initial weights at every update: before any label R_H stays one fixed random function,
         rather than a new one each iteration that a continued policy (baseline) would chase.
         """
         return self._fit_reward_model(self._labelled_pairs(upto), upto)
@@ -212,7 +212,7 @@ class Experiment:
         return reward_model, reward_model.fit(pairs, unlabelled, crop=self.method.crop)
 
     def reward_models(self, upto: int) -> tuple[PreferenceRewardModel, Discriminator, dict]:
-        """R_H and D fitted on the labels of iterations 1..upto, from the run's initial weights."""
+        """R_H and D fitted on the labels of iterations 0..upto, from the run's initial weights."""
         if self._models is not None and self._models[0] == upto:
             return self._models[1:]
         pairs = self._labelled_pairs(upto)
