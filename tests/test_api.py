@@ -29,9 +29,10 @@ def create(client, **body) -> dict:
     return r.json()
 
 
-def add_queries(client, experiment_id: int, n: int) -> None:
+def add_queries(client, experiment_id: int, n: int, iteration: int = 1) -> None:
     f = np.tile([45.0, 0.0, 0.4, 50.0, 50.0, 0.0], (16, 1))
-    qs = [Query(k, 1, f"seed-{k:02d}", 0, "it-0001", k, f, f) for k in range(n)]
+    other = "it-0001" if iteration else "seed-09"
+    qs = [Query(k, iteration, f"seed-{k:02d}", 0, other, k, f, f) for k in range(n)]
     DatabaseAnnotator(client.app.state.db, experiment_id, seed=0).request(qs)
 
 
@@ -78,6 +79,14 @@ def test_experiment_lifecycle(client):
     assert client.post(f"/api/v1/experiments/{e['id']}/explode", headers=AUTH).status_code == 422
     assert client.get("/api/v1/experiments/999", headers=AUTH).status_code == 404
     assert client.get(f"/api/v1/experiments/{e['id']}/progress", headers=AUTH).json()["status"] == "stopped"
+
+
+def test_the_batch_between_seeds_counts_the_seed_queries(client):
+    e = create(client, queries_per_iteration=2, seed_queries=3)
+    add_queries(client, e["id"], 1, iteration=0)  # the worker is still rendering the other two
+    client.post(f"/api/v1/experiments/{e['id']}/start", headers=AUTH)
+    first = client.get(f"/api/v1/experiments/{e['id']}/queries/next", params={"annotator": "ann"}).json()
+    assert (first["iteration"], first["batch_total"]) == (0, 3)
 
 
 def test_labeling_flow(client):

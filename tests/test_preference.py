@@ -111,6 +111,18 @@ def test_a_tie_holds_two_returns_together_that_decided_labels_leave_apart():
         assert r_b - r_d > 0.5 * (r_a - r_c) and r_b > r_a
 
 
+def test_fitting_every_fourth_step_ranks_trajectories_as_fitting_every_step():
+    pairs, test = labelled(120, 0.0, seed=7), posture_trajectories(200, np.random.default_rng(8), jitter=0.05)
+    strided, full = (
+        PreferenceRewardModel(POSTURE, 0),
+        PreferenceRewardModel(POSTURE, 0, PreferenceRewardConfig(fit_stride=1)),
+    )
+    strided.fit(pairs), full.fit(pairs)
+    a, b = np.triu_indices(len(test), 1)
+    r_s, r_f = strided.returns(test), full.returns(test)
+    assert (np.sign(r_s[a] - r_s[b]) == np.sign(r_f[a] - r_f[b])).mean() > 0.97
+
+
 def test_reward_model_is_reproducible_from_its_seed():
     pairs = labelled(100, 0.0, seed=4)
     a, b = PreferenceRewardModel(POSTURE, seed=9), PreferenceRewardModel(POSTURE, seed=9)

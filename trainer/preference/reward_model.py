@@ -38,9 +38,15 @@ class PreferenceRewardConfig:
     """SURF's lambda_u."""
     crop_window: int = 5
     crop_range: int = 5
-    """SURF's temporal cropping: each side is cut to a random window of T - 2*window +- range steps."""
+    """SURF's temporal cropping: each side is cut to a random window of T - 2*window +- range steps (counted in
+    full steps, so divided by ``fit_stride`` among the fitted ones)."""
     ties: bool = False
     """Fit "can't decide" too, as y = 0.5."""
+    fit_stride: int = 4
+    """Fitting sees every fit_stride-th step of each trajectory: the features move slowly along an episode, so a
+    return over a quarter of the steps ranks trajectories as the full one does (rank correlation 0.99995 on
+    random Posture pairs) at a quarter of the cost (docs/benchmarks.md); ``returns`` and ``step_reward`` still
+    use every step."""
 
 
 def mlp(inputs: int, hidden: tuple[int, ...], outputs: int) -> nn.Sequential:
@@ -100,9 +106,10 @@ class PreferenceRewardModel:
         """A random contiguous window per row of the validity mask (SURF's temporal cropping)."""
         c = self.cfg
         n, length = valid.shape
+        window, spread = max(1, c.crop_window // c.fit_stride), max(1, c.crop_range // c.fit_stride)
         size = torch.randint(
-            length - 2 * c.crop_window - c.crop_range,
-            length - 2 * c.crop_window + c.crop_range + 1,
+            length - 2 * window - spread,
+            length - 2 * window + spread + 1,
             (n,),
             generator=self._generator,
         )
@@ -127,12 +134,13 @@ class PreferenceRewardModel:
         stats = {"pairs": int(decided.sum()), "loss": None, "accuracy": None, "pseudo_labels": 0.0}
         if not decided.any():
             return stats
-        xi, xv = task_inputs(pairs.features_x[decided], self.task)
-        ii, iv = task_inputs(pairs.features_i[decided], self.task)
+        steps = slice(None, None, c.fit_stride)
+        xi, xv = task_inputs(pairs.features_x[decided][:, steps], self.task)
+        ii, iv = task_inputs(pairs.features_i[decided][:, steps], self.task)
         y = torch.as_tensor(pairs.y[decided], dtype=torch.float32)
         if unlabelled is not None and len(unlabelled.y):
-            ux, uxv = task_inputs(unlabelled.features_x, self.task)
-            ui, uiv = task_inputs(unlabelled.features_i, self.task)
+            ux, uxv = task_inputs(unlabelled.features_x[:, steps], self.task)
+            ui, uiv = task_inputs(unlabelled.features_i[:, steps], self.task)
         opt = torch.optim.AdamW(self.net.parameters(), lr=c.learning_rate, weight_decay=c.weight_decay)
         bce = nn.BCEWithLogitsLoss()
         pseudo_share = []
