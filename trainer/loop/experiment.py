@@ -31,6 +31,7 @@ from trainer.features.extractor import d_pref
 from trainer.features.tasks import Task, get_task, named
 from trainer.loop.config import ExperimentConfig, append_jsonl, json_safe, query_row, read_jsonl, run_summary
 from trainer.loop.methods import Method, get_method
+from trainer.loop.queries import policy_queries, seed_pair_queries
 from trainer.preference.archive import ArchiveEntry, PolicyArchive, seed_policy, write_json_atomic
 from trainer.preference.commands import feature_commands, random_command, seed_commands
 from trainer.preference.discriminator import Discriminator
@@ -150,26 +151,14 @@ class Experiment:
             self.archive.add(entry, policy, rollout)
 
     def _ask_seed_queries(self) -> None:
-        """Iteration 0: ``seed_queries`` distinct seed pairs drawn uniformly (D knows nothing yet), sides and
-        episodes at random, as many as ``max_queries`` leaves; a resumed run asks the rest of the same draw."""
+        """Iteration 0: the ``seed_queries`` seed pairs, as many as ``max_queries`` leaves."""
         have = sum(q["iteration"] == 0 for q in self.queries)
         n = min(self.cfg.seed_queries - have, self.cfg.max_queries - self.total_queries)
         if n <= 0:
             return
         self.progress({"phase": "query collection", "iteration": 0, "queries": self.total_queries})
         rng = np.random.default_rng(self._seed("queries", 0))
-        seeds = self.archive.ids("seed")
-        pairs = [(a, b) for k, a in enumerate(seeds) for b in seeds[k + 1 :]]
-        picks = rng.choice(len(pairs), size=self.cfg.seed_queries, replace=False)
-        flips, draws = rng.random(len(picks)) < 0.5, rng.random((len(picks), 2))
-        queries = []
-        for k in range(have, have + n):
-            x, i = pairs[picks[k]][::-1] if flips[k] else pairs[picks[k]]
-            bank_x, bank_i = self.archive.features(x), self.archive.features(i)
-            ex, ei = int(draws[k, 0] * len(bank_x)), int(draws[k, 1] * len(bank_i))
-            queries.append(Query(k, 0, x, ex, i, ei, bank_x[ex], bank_i[ei]))
-        answers = self._collect(queries)
-        rows = [query_row(q, answers[q.query_id], self.task) for q in queries]
+        rows = self._answer(seed_pair_queries(self.archive, self.cfg.seed_queries, have, n, rng))
         append_jsonl(self.out / "queries.jsonl", rows)
         self.queries.extend(rows)
 
@@ -311,31 +300,10 @@ class Experiment:
             )
         return evaluation, bank, np.nanmean(evaluation.episode_features, axis=0)
 
-    def _make_queries(self, i: int, current: str, n: int, discriminator: Discriminator) -> tuple[list[Query], dict]:
-        rng = np.random.default_rng(self._seed("queries", i))
-        bank_i = self.archive.features(current)
-        info: dict = {}
-        if self.method.policy_to_policy:
-            candidates = [k for k in self.archive.ids() if k != current]
-            if discriminator.trained:
-                probs = np.array([discriminator.prob(self.archive.features(k)[0], bank_i[0]) for k in candidates])
-            else:
-                probs = np.full(len(candidates), 0.5)
-            taken = {frozenset((q["policy_x"], q["policy_i"])) for q in self.queries}
-            partners = self.sampler.sample(candidates, probs, n, rng, current, taken)
-            info["partner_d_mean"] = float(probs.mean()) if len(probs) else None
-            pairs = [
-                (x, int(rng.integers(len(self.archive.features(x)))), int(rng.integers(len(bank_i)))) for x in partners
-            ]
-        else:
-            first = rng.choice(len(bank_i), size=n, replace=len(bank_i) < 2 * n)
-            second = (first + rng.integers(1, len(bank_i), size=n)) % len(bank_i)
-            pairs = [(current, int(a), int(b)) for a, b in zip(first, second, strict=True)]
-        queries = [
-            Query(self.total_queries + k, i, x, ex, current, ei, self.archive.features(x)[ex], bank_i[ei])
-            for k, (x, ex, ei) in enumerate(pairs)
-        ]
-        return queries, info
+    def _answer(self, queries: list[Query]) -> list[dict]:
+        """The ``queries.jsonl`` rows of the queries, once the annotator has labelled them all."""
+        answers = self._collect(queries)
+        return [query_row(q, answers[q.query_id], self.task) for q in queries]
 
     def _collect(self, queries: list[Query]) -> dict[int, float]:
         self.annotator.request(queries)
@@ -359,9 +327,13 @@ class Experiment:
 
         self.progress({"phase": "query collection", "iteration": i, "queries": self.total_queries})
         n = min(self.cfg.queries_per_iteration, self.cfg.max_queries - self.total_queries)
-        queries, sample_info = self._make_queries(i, current, n, discriminator)
-        answers = self._collect(queries)
-        rows = [query_row(q, answers[q.query_id], self.task) for q in queries]
+        partners = None
+        if self.method.policy_to_policy:
+            taken = {frozenset((q["policy_x"], q["policy_i"])) for q in self.queries}
+            partners = (self.sampler, discriminator, taken)
+        rng = np.random.default_rng(self._seed("queries", i))
+        queries, sample_info = policy_queries(self.archive, i, current, n, self.total_queries, rng, partners)
+        rows = self._answer(queries)
         t2 = time.perf_counter()
 
         queries_before = self.total_queries

@@ -124,20 +124,21 @@ class PreferenceRewardModel:
         return masked_mean(self._raw(inputs_x), valid_x) - masked_mean(self._raw(inputs_i), valid_i)
 
     def fit(self, pairs: PreferencePairs, unlabelled: PreferencePairs | None = None, crop: bool = False) -> dict:
-        """Fit on the decided labels (y in {0, 1}); the loop calls it on a freshly built model. Returns statistics.
+        """Fit on the decided labels (y in {0, 1}), and the ties too with ``cfg.ties``; the loop calls it on a
+        freshly built model. Returns statistics.
 
         ``unlabelled`` pairs (SURF) get pseudo-labels where the model is confident; ``crop`` turns on SURF's
         temporal cropping for both kinds of pair.
         """
         c = self.cfg
-        decided = np.isin(pairs.y, (0.0, 0.5, 1.0) if c.ties else (0.0, 1.0))
-        stats = {"pairs": int(decided.sum()), "loss": None, "accuracy": None, "pseudo_labels": 0.0}
-        if not decided.any():
+        fitted = np.isin(pairs.y, (0.0, 0.5, 1.0) if c.ties else (0.0, 1.0))
+        stats = {"pairs": int(fitted.sum()), "loss": None, "accuracy": None, "pseudo_labels": 0.0}
+        if not fitted.any():
             return stats
         steps = slice(None, None, c.fit_stride)
-        xi, xv = task_inputs(pairs.features_x[decided][:, steps], self.task)
-        ii, iv = task_inputs(pairs.features_i[decided][:, steps], self.task)
-        y = torch.as_tensor(pairs.y[decided], dtype=torch.float32)
+        xi, xv = task_inputs(pairs.features_x[fitted][:, steps], self.task)
+        ii, iv = task_inputs(pairs.features_i[fitted][:, steps], self.task)
+        y = torch.as_tensor(pairs.y[fitted], dtype=torch.float32)
         if unlabelled is not None and len(unlabelled.y):
             ux, uxv = task_inputs(unlabelled.features_x[:, steps], self.task)
             ui, uiv = task_inputs(unlabelled.features_i[:, steps], self.task)
