@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -112,6 +114,33 @@ def test_run_resume_and_report(tmp_path):
     assert "| dapper | medium | 1 |" in table
     if not summary["converged"]:  # censored at the 10 queries it made, and marked so
         assert "| 0/1 | ≥ 10 ± 0 |" in table
+
+
+def test_report_over_logs_alone_needs_no_training_stack(tmp_path):
+    # A committed run keeps only its logs (no policies/): its figures and table must come without torch or MuJoCo,
+    # and the landscape, which needs the trajectory banks to refit R_H, is skipped out loud.
+    run = tmp_path / "runs" / "dapper_medium_s0"
+    shutil.copytree(Path(__file__).parents[1] / "docs" / "results" / "ties" / "logs" / "dapper_medium_s0", run)
+    out = tmp_path / "report"
+    code = (
+        "import sys\n"
+        "from server.cli import main\n"
+        f"code = main(['report', {str(run)!r}, '--out', {str(out)!r}])\n"
+        "print(sorted(m for m in ('torch', 'mujoco', 'trainer.loop.experiment') if m in sys.modules))\n"
+        "sys.exit(code)"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    *listing, loaded = proc.stdout.strip().splitlines()
+    assert loaded == "[]", loaded
+    figures = ("ex1a", "ex1b", "ex3", "threshold", "calculation_time", "d_pref_curve")
+    for name in (f"{f}.png" for f in figures):
+        assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert str(out / name) in listing
+    assert "| dapper | medium | 1 | 1/1 | 30 ± 0 |" in (out / "results.md").read_text()
+    assert not (out / "reward_landscape.png").exists()
+    (skipped,) = [line for line in listing if "reward_landscape.png" in line]
+    assert skipped.startswith("skipped") and "trajectory banks" in skipped
 
 
 def test_sweep_runs_each_combination(tmp_path):

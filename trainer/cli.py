@@ -220,8 +220,11 @@ def run_command(args: argparse.Namespace) -> None:
     elif args.command == "report":
         from trainer.loop.report import write_report
 
-        for path in write_report(args.dirs, args.out or args.dirs[0]):
+        report = write_report(args.dirs, args.out or args.dirs[0])
+        for path in report.written:
             print(path)
+        for path, why in report.skipped.items():
+            print(f"skipped {path}: {why}")
     elif args.command == "worker":
         from trainer.worker import Worker
 

@@ -1,10 +1,10 @@
 """``reward_landscape.png`` of `dapper report`: R_H as each run last fitted it, refitted read-only from the
-run's stored labels and trajectory banks. The one figure that needs the training stack (torch, the archive)."""
+run's stored labels and trajectory banks. The one figure that needs the training stack (torch, the archive), which
+it imports only when it draws, so that importing this module stays as light as the rest of the report."""
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -12,11 +12,7 @@ from matplotlib.figure import Figure
 from trainer.features.extractor import d_pref
 from trainer.features.tasks import FEATURE_INDEX, FEATURES
 from trainer.loop.config import ExperimentConfig
-from trainer.loop.experiment import Experiment
-from trainer.loop.sweep import threshold_label
-
-if TYPE_CHECKING:
-    from trainer.loop.report import Run
+from trainer.loop.runs import Run, threshold_label
 
 LANDSCAPE_PANELS = 16
 LANDSCAPE_GRID = 61
@@ -26,14 +22,14 @@ def figure_reward_landscape(runs: list[Run], path: Path) -> None:
     """R_H as each run last fitted it (refitted from its stored labels with its seeds), over the plane of the
     task's first two features with the others at f*, with the archive's policies and R_H's peak. A peak far
     from f* is a run that cannot converge however well its policies optimise R_H. Runs kept without their
-    trajectory banks (only the logs, as in docs/results/runs) cannot be refitted and are left out."""
-    with_banks = [r for r in runs if any((r.path / "policies").glob("*.npz"))]
+    trajectory banks (only the logs, as in docs/results) cannot be refitted and are left out; at least one run
+    must have them (``write_report`` skips the figure otherwise)."""
+    with_banks = [r for r in runs if r.has_banks]
+    if not with_banks:
+        raise ValueError("no run kept its trajectory banks (policies/*.npz): R_H cannot be refitted")
+    from trainer.loop.experiment import Experiment
+
     shown = sorted(with_banks, key=lambda r: (r.label, r.config["threshold"], r.config["seed"]))[:LANDSCAPE_PANELS]
-    if not shown:
-        fig = Figure(figsize=(5, 2))
-        fig.text(0.5, 0.5, "no run with its trajectory banks: R_H cannot be refitted", ha="center", va="center")
-        fig.savefig(path, dpi=110)
-        return
     cols = min(4, len(shown))
     rows = -(-len(shown) // cols)
     fig = Figure(figsize=(4.2 * cols + 1, 3.8 * rows), layout="constrained")

@@ -5,8 +5,9 @@ Figures: ``ex1a.png`` (discrimination rate, queries to converge, minimum d_pref 
 temperature alpha and exploration weight beta), ``threshold.png`` (queries to converge
 against the threshold), ``calculation_time.png`` (seconds per iteration by phase, and to convergence),
 ``d_pref_curve.png`` (minimum d_pref against queries), ``reward_landscape.png`` (R_H as each run last fitted
-it, with its policies and its peak) and ``results.md``. A run that did not converge counts
-with the queries it made (the paper clips at its 2,000-query budget); the table marks such a mean "≥".
+it, with its policies and its peak; only when a run kept its trajectory banks, see ``write_report``) and
+``results.md``. A run that did not converge counts with the queries it made (the paper clips at its 2,000-query
+budget); the table marks such a mean "≥".
 """
 
 from __future__ import annotations
@@ -20,26 +21,13 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from trainer.features.tasks import FEATURE_INDEX, FEATURES, get_task
-from trainer.loop.config import ExperimentConfig, read_jsonl, variant
+from trainer.loop.config import ExperimentConfig, variant
 from trainer.loop.landscape import figure_reward_landscape
 from trainer.loop.methods import METHODS
-from trainer.loop.sweep import threshold_label
+from trainer.loop.runs import VARIANT_NAMES, Run, load_runs, named, threshold_label
 
 PHASES = ("policy_learning_s", "query_collection_s", "reward_update_s")
 LINE_STYLES = ("-", "--", ":", "-.")
-
-
-VARIANT_NAMES = {
-    "alpha": "α={}",
-    "beta": "β={}",
-    "seed_design": "{} seeds",
-    "seed_queries": "{} seed queries",
-    "ties": "R_H without ties",
-    "standardise_diversity": "R_D standardised",
-    "init_spread": "start ±{}",
-    "ppo_iterations": "J={}",
-}
-"""How a figure's legend names the hyper-parameters of a variant (``trainer.loop.config.VARIANT_FIELDS``)."""
 
 
 def colour(label: str) -> str:
@@ -48,61 +36,6 @@ def colour(label: str) -> str:
     if method not in METHODS:
         return "grey"
     return f"C{(list(METHODS).index(method) + (len(METHODS) if suffix else 0)) % 10}"
-
-
-def _named(name: str, changed: dict[str, object]) -> str:
-    """``name``, followed by the hyper-parameters in ``changed`` as the legends write them."""
-    parts = [VARIANT_NAMES[k].format(v) for k, v in changed.items()]
-    return f"{name} ({', '.join(parts)})" if parts else name
-
-
-@dataclass
-class Run:
-    path: Path
-    config: dict
-    iterations: list[dict]
-    summary: dict
-
-    @property
-    def label(self) -> str:
-        """The method's name, with the hyper-parameters that differ from the defaults."""
-        return _named(self.config["method"], variant(self.config))
-
-    @property
-    def key(self) -> tuple[str, float]:
-        return self.label, self.config["threshold"]
-
-    @property
-    def convergence_queries(self) -> float:
-        """Queries before the first policy under the criterion; the queries made when none got there (the
-        budget if the run used it all, fewer if it was stopped early)."""
-        q = self.summary.get("convergence_queries")
-        return float(q) if q is not None else float(self.iterations[-1]["queries"])
-
-
-def load_runs(paths: list[Path]) -> list[Run]:
-    """Every run directory under the given paths (a run directory holds config.json and iterations.jsonl)."""
-    runs = []
-    for root in paths:
-        if not root.exists():
-            raise ValueError(f"{root} does not exist")
-        for config in sorted([root / "config.json", *root.glob("**/config.json")]):
-            if not config.exists() or not (config.parent / "iterations.jsonl").exists():
-                continue
-            iterations = read_jsonl(config.parent / "iterations.jsonl")
-            if not iterations:
-                continue
-            summary_path = config.parent / "summary.json"
-            summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
-            runs.append(Run(config.parent, json.loads(config.read_text()), iterations, summary))
-    unique = {r.path.resolve(): r for r in runs}
-    if not unique:
-        raise ValueError(f"no runs with finished iterations under {', '.join(map(str, paths))}")
-    kinds = {(r.config["task"], r.config["preset"]) for r in unique.values()}
-    if len(kinds) > 1:
-        found = ", ".join(f"{t}/{p}" for t, p in sorted(kinds))
-        raise ValueError(f"runs of several tasks/presets ({found}): report one task and preset at a time")
-    return list(unique.values())
 
 
 def _groups(runs: list[Run]) -> dict[tuple[str, float], list[Run]]:
@@ -204,7 +137,7 @@ def parameter_curves(runs: list[Run], field: str) -> dict[str, dict[float, list[
             continue
         value = getattr(ExperimentConfig.from_stored(r.config), field)
         others = {k: v for k, v in variant(r.config).items() if k != field}
-        curves[_named(VARIANT_NAMES[field].format(value), others)][r.config["threshold"]].append(r)
+        curves[named(VARIANT_NAMES[field].format(value), others)][r.config["threshold"]].append(r)
     return {name: dict(by_threshold) for name, by_threshold in sorted(curves.items())}
 
 
@@ -326,21 +259,36 @@ def figure_d_pref_curve(runs: list[Run], path: Path) -> None:
     fig.savefig(path, dpi=120)
 
 
-def write_report(paths: list[Path], out: Path) -> list[Path]:
+@dataclass
+class Report:
+    """What `write_report` wrote, and each figure it left out with the reason, so that none goes missing silently."""
+
+    written: list[Path]
+    skipped: dict[Path, str]
+
+
+def write_report(paths: list[Path], out: Path) -> Report:
+    """The figures and the table of the runs under ``paths``, in ``out``. The landscape is drawn only when a run
+    kept its trajectory banks: refitting R_H loads the training stack, which a report over logs alone never needs."""
     runs = load_runs(paths)
     out.mkdir(parents=True, exist_ok=True)
-    written = []
-    for name, draw in (
+    figures = [
         ("ex1a.png", figure_ex1a),
         ("ex1b.png", figure_ex1b),
         ("ex3.png", figure_ex3),
         ("threshold.png", figure_threshold),
         ("calculation_time.png", figure_calculation_time),
         ("d_pref_curve.png", figure_d_pref_curve),
-        ("reward_landscape.png", figure_reward_landscape),
-    ):
+    ]
+    skipped: dict[Path, str] = {}
+    if any(r.has_banks for r in runs):
+        figures.append(("reward_landscape.png", figure_reward_landscape))
+    else:
+        skipped[out / "reward_landscape.png"] = "no run kept its trajectory banks (policies/*.npz) to refit R_H from"
+    written = []
+    for name, draw in figures:
         draw(runs, out / name)
         written.append(out / name)
     (out / "results.md").write_text(table(runs))
     written.append(out / "results.md")
-    return written
+    return Report(written, skipped)

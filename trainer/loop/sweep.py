@@ -16,20 +16,15 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from trainer.annotators import THRESHOLDS
 from trainer.loop.config import ExperimentConfig, variant
 from trainer.loop.experiment import run_experiment
+from trainer.loop.runs import threshold_label
 
 
 @dataclass(frozen=True)
 class RunSpec:
     cfg: ExperimentConfig
     out: str
-
-
-def threshold_label(value: float) -> str:
-    names = {v: k for k, v in THRESHOLDS.items()}
-    return names.get(value, f"{value:g}")
 
 
 def sweep_specs(
