@@ -8,8 +8,8 @@ COPY alembic alembic
 COPY trainer trainer
 COPY server server
 COPY labeling_ui labeling_ui
-# Editable, so that the migrations in /app/alembic sit where trainer/store/db.py looks for them.
+# A plain install: the wheel carries the migrations (as trainer/store/migrations).
 RUN pip install --no-cache-dir "torch==2.13.0" --index-url https://download.pytorch.org/whl/cpu \
-    && pip install --no-cache-dir -e ".[postgres]"
+    && pip install --no-cache-dir ".[postgres]"
 ENV MUJOCO_GL=egl DAPPER_DATA_DIR=/data
 ENTRYPOINT ["dapper"]

@@ -19,8 +19,10 @@ from alembic.config import Config
 from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.orm import Session, sessionmaker
 
-ALEMBIC_DIR = Path(__file__).resolve().parents[2] / "alembic"
-"""The repository's migrations (``alembic/`` at the top level; the project runs from a checkout)."""
+_PACKAGED = Path(__file__).resolve().parent / "migrations"
+ALEMBIC_DIR = _PACKAGED if (_PACKAGED / "env.py").is_file() else Path(__file__).resolve().parents[2] / "alembic"
+"""The migrations: the top-level ``alembic/`` folder of a checkout, which pyproject.toml ships in the wheel as
+``trainer/store/migrations`` (an installed package has no checkout above it)."""
 
 
 def make_engine(url: str) -> Engine:
