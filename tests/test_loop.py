@@ -11,7 +11,8 @@ import pytest
 from trainer.loop.config import ExperimentConfig, json_safe, read_jsonl
 from trainer.loop.experiment import Experiment, run_experiment
 from trainer.loop.methods import METHODS
-from trainer.loop.report import Run, colour, parameter_curves
+from trainer.loop.report import colour, parameter_curves
+from trainer.loop.runs import Run
 from trainer.loop.sweep import sweep_specs
 
 ITERATION_KEYS = {
@@ -82,7 +83,7 @@ def test_every_method_runs_two_iterations(method, tmp_path):
         assert (tmp_path / "policies" / f"{it['policy_id']}.pt").exists()
     # Only methods that go on training one policy keep a training state; a from-scratch policy has none to load.
     kept = sorted(p.name for p in tmp_path.rglob("*.state.pt"))
-    assert kept == ([] if METHODS[method].from_scratch else ["it-0001.state.pt", "it-0002.state.pt"])
+    assert kept == ([] if METHODS[method].learner == "fresh-ppo" else ["it-0001.state.pt", "it-0002.state.pt"])
     for name in ("iterations.jsonl", "queries.jsonl"):  # strict JSON: browsers and PostgreSQL refuse NaN
         text = (tmp_path / name).read_text()
         assert all(bad not in text for bad in ("NaN", "Infinity")), name
@@ -167,8 +168,8 @@ def test_init_spread_starts_each_policy_somewhere_else(tmp_path):
 @pytest.mark.parametrize("standardise", [False, True])
 def test_the_run_standardises_r_d_when_asked(standardise, tmp_path):
     exp = Experiment(tiny("dapper-dm", standardise_diversity=standardise), tmp_path)
-    exp._seed_archive()
-    reward, kind = exp._reward(1, *exp.reward_models(0)[:2])
+    exp.query_maker.seed_archive(exp.archive, exp.progress)
+    reward, kind = exp.policy_reward(1, *exp.reward_models(0)[:2])
     assert kind == "distance"
     if standardise:  # distances to 6 seeds spread over the box: a mean and spread well inside (0, 1)
         assert 0.05 < reward.diversity_mean < 0.6 and 0.01 < reward.diversity_std < 0.3

@@ -20,33 +20,27 @@ from __future__ import annotations
 import json
 import math
 import time
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from trainer.annotators import Annotator, Query, make_annotator
 from trainer.features.extractor import d_pref
 from trainer.features.tasks import Task, get_task, named
 from trainer.loop.config import ExperimentConfig, append_jsonl, json_safe, query_row, read_jsonl, run_summary
+from trainer.loop.diversity import DiscriminatorDiversity, DistanceDiversity, DiversityTerm, NoDiversity
+from trainer.loop.learners import LEARNERS, LearnerContext, PolicyLearner
 from trainer.loop.methods import Method, get_method
-from trainer.loop.queries import policy_queries, seed_pair_queries
-from trainer.preference.archive import ArchiveEntry, PolicyArchive, seed_policy, write_json_atomic
-from trainer.preference.commands import feature_commands, random_command, seed_commands
+from trainer.loop.progress import Phase, ProgressFn
+from trainer.loop.queries import PolicyToPolicy, QueryMaker, WithinPolicy
+from trainer.preference.archive import ArchiveEntry, PolicyArchive, write_json_atomic
 from trainer.preference.discriminator import Discriminator
 from trainer.preference.reward_model import PreferencePairs, PreferenceRewardConfig, PreferenceRewardModel
-from trainer.preference.rewards import CombinedReward, DiscriminabilityReward, DistanceReward
+from trainer.preference.rewards import CombinedReward
 from trainer.preference.sampler import QuerySampler
 from trainer.rl.config import LagrangianPPOConfig, get_preset
-from trainer.rl.constraints import CONSTRAINTS
 from trainer.rl.evaluate import Rollout, generate_trajectories
 from trainer.rl.policy import Policy
-from trainer.rl.runner import train_policy
-from trainer.rl.sac import SAC_PRESETS, SACAgent
-
-ProgressFn = Callable[[dict], None]
-"""Called with {"phase", "iteration", "queries", ...} as the run moves on (the CLI's bar, the worker's ETA)."""
 
 
 class Experiment:
@@ -76,8 +70,8 @@ class Experiment:
         self.annotator = annotator
         """None for a human experiment until the platform's worker gives it its database annotator."""
         self.progress = progress or (lambda _event: None)
-        self.sampler = QuerySampler(self.cfg.alpha)
         self.archive = PolicyArchive(self.out / "policies")
+        self.learner, self.query_maker, self.diversity = self._parts()
         self.iterations = read_jsonl(self.out / "iterations.jsonl")
         done = self.iterations[-1]["iteration"] if self.iterations else 0
         self.queries = [q for q in read_jsonl(self.out / "queries.jsonl") if q["iteration"] <= done]
@@ -88,6 +82,25 @@ class Experiment:
                 path.write_text("".join(json.dumps(r) + "\n" for r in rows))
             self.archive.remove_after(done)
         self._models: tuple[int, PreferenceRewardModel, Discriminator, dict] | None = None
+
+    def _parts(self) -> tuple[PolicyLearner, QueryMaker, DiversityTerm]:
+        """The method's learner, query maker and diversity term, built from their names."""
+        c, m = self.cfg, self.method
+        context = LearnerContext(
+            self.ppo, self.task, self._seed, self.archive.root, c.init_spread, c.reward_scale, c.preset
+        )
+        learner = LEARNERS[m.learner](context)
+        if m.queries == "policy-to-policy":
+            sampler = QuerySampler(c.alpha)
+            queries = PolicyToPolicy(sampler, self.ppo, self.task, self._seed, c.seed_policies, c.seed_design)
+        else:
+            queries = WithinPolicy(self.ppo, self._seed)
+        diversity: DiversityTerm = NoDiversity()
+        if m.diversity == "discriminator":
+            diversity = DiscriminatorDiversity(self.task, c.rd_partners, c.rd_every, c.deadlock_breaker, self._seed)
+        elif m.diversity == "distance":
+            diversity = DistanceDiversity(self.task)
+        return learner, queries, diversity
 
     # -- bookkeeping -------------------------------------------------------------------------------------------
     def _check_config(self) -> None:
@@ -118,37 +131,54 @@ class Experiment:
             return True
         return self.cfg.stop_at_convergence and any(it["d_pref"] < self.cfg.convergence for it in self.iterations)
 
-    # -- the loop ------------------------------------------------------------------------------------------------
     def _wall(self) -> float:
         """Seconds this run has been working, summed over every process that worked on it."""
         return self._wall_before + time.perf_counter() - self._started
 
+    # -- the loop (Algorithm 1) ----------------------------------------------------------------------------------
     def run(self) -> dict:
         if self.annotator is None:
             raise ValueError("a human annotator answers through the platform: start it with `dapper up`")
         self._wall_before = self.iterations[-1]["wall_s"] if self.iterations else 0.0
         self._started = time.perf_counter()
-        if self.method.policy_to_policy:
-            self._seed_archive()
-            self._ask_seed_queries()
+        self.query_maker.seed_archive(self.archive, self.progress)
+        self._ask_seed_queries()
         while not self.finished():
             self.run_iteration(len(self.iterations) + 1)
         summary = run_summary(self.cfg, self.iterations, self.queries, self._wall())
         write_json_atomic(self.out / "summary.json", summary)
         return summary
 
-    def _seed_archive(self) -> None:
-        seeds = self.archive.ids("seed")
-        if len(seeds) >= self.cfg.seed_policies:
-            return
-        commands = seed_commands(self.task, self.cfg.seed_policies, self.cfg.seed_design, self._seed)
-        for k in range(len(seeds), self.cfg.seed_policies):
-            self.progress({"phase": "seeding archive", "iteration": 0, "step": k, "steps": self.cfg.seed_policies})
-            policy = seed_policy(commands[k])
-            rollout = generate_trajectories(policy, self.ppo, self.ppo.eval_episodes, self._seed("seed-rollout", k))
-            f_pi = np.nanmean(rollout.episode_features, axis=0)
-            entry = ArchiveEntry(f"seed-{k:02d}", "seed", 0, named(f_pi), float(d_pref(f_pi, self.task)))
-            self.archive.add(entry, policy, rollout)
+    def run_iteration(self, i: int) -> dict:
+        t0 = time.perf_counter()
+        # Policy learning: pi_i on r = (1 - beta) R_H + beta R_D, with R_H and D fitted on the labels so far.
+        reward_model, discriminator, _ = self.reward_models(i - 1)
+        reward, diversity_kind = self.policy_reward(i, reward_model, discriminator)
+        policy, train_info = self.learner.learn(i, reward, reward_model, self._on_step(i))
+        # Evaluation: G(pi_i) and f(pi_i); pi_i joins the archive Pi with its query bank.
+        evaluation, bank, f_pi = self._evaluate(i, policy)
+        current = f"it-{i:04d}"
+        error = float(d_pref(f_pi, self.task))
+        self.archive.add(ArchiveEntry(current, "learned", i, named(f_pi), error), policy, bank)
+        t1 = time.perf_counter()
+        # Query collection: N queries, each with a label from the annotator.
+        self.progress({"phase": Phase.QUERY_COLLECTION, "iteration": i, "queries": self.total_queries})
+        n = min(self.cfg.queries_per_iteration, self.cfg.max_queries - self.total_queries)
+        asked = {frozenset((q["policy_x"], q["policy_i"])) for q in self.queries}
+        rng = np.random.default_rng(self._seed("queries", i))
+        queries, sample_info = self.query_maker.make(
+            self.archive, i, current, n, self.total_queries, rng, discriminator, asked
+        )
+        rows = self._answer(queries)
+        t2 = time.perf_counter()
+        # Reward update: R_H and D refitted on every label so far.
+        self.queries.extend(rows)
+        _, _, fit_stats = self.reward_models(i)
+        t3 = time.perf_counter()
+        timing = {"policy_learning_s": t1 - t0, "query_collection_s": t2 - t1, "reward_update_s": t3 - t2}
+        return self._log_iteration(
+            i, rows, evaluation, f_pi, diversity_kind, timing, {**train_info, **sample_info, **fit_stats}
+        )
 
     def _ask_seed_queries(self) -> None:
         """Iteration 0: the ``seed_queries`` seed pairs, as many as ``max_queries`` leaves."""
@@ -156,12 +186,27 @@ class Experiment:
         n = min(self.cfg.seed_queries - have, self.cfg.max_queries - self.total_queries)
         if n <= 0:
             return
-        self.progress({"phase": "query collection", "iteration": 0, "queries": self.total_queries})
+        self.progress({"phase": Phase.QUERY_COLLECTION, "iteration": 0, "queries": self.total_queries})
         rng = np.random.default_rng(self._seed("queries", 0))
-        rows = self._answer(seed_pair_queries(self.archive, self.cfg.seed_queries, have, n, rng))
+        rows = self._answer(self.query_maker.seed_queries(self.archive, self.cfg.seed_queries, have, n, rng))
         append_jsonl(self.out / "queries.jsonl", rows)
         self.queries.extend(rows)
 
+    def _on_step(self, i: int):
+        def on_step(j: int, total: int, _stats: dict | None = None) -> None:
+            self.progress(
+                {
+                    "phase": Phase.POLICY_LEARNING,
+                    "iteration": i,
+                    "step": j,
+                    "steps": total,
+                    "queries": self.total_queries,
+                }
+            )
+
+        return on_step
+
+    # -- the reward models ---------------------------------------------------------------------------------------
     def _labelled_pairs(self, upto: int) -> PreferencePairs:
         rows = [q for q in self.queries if q["iteration"] <= upto]
         if not rows:
@@ -210,177 +255,78 @@ class Experiment:
         stats: dict = {"reward_model": fit} if fit else {}
         # Every policy-to-policy method samples partners with D; only DAPPER also rewards with it (w/o R_D and
         # Ours-DM remove R_D from the reward, not D from the query sampling).
-        if fit and self.method.policy_to_policy:
+        if fit and self.query_maker.needs_discriminator:
             stats["discriminator"] = discriminator.fit(pairs.features_x, pairs.features_i, pairs.y)
         self._models = (upto, reward_model, discriminator, stats)
         return reward_model, discriminator, stats
 
-    def _reward(self, i: int, reward_model: PreferenceRewardModel, discriminator: Discriminator) -> tuple[object, str]:
-        diversity, kind = None, "none"
-        if self.method.diversity == "discriminator":
-            if discriminator.trained:
-                ids = self.archive.ids()
-                if len(ids) > self.cfg.rd_partners:
-                    rng = np.random.default_rng(self._seed("rd-partners", i))
-                    ids = [ids[k] for k in sorted(rng.choice(len(ids), self.cfg.rd_partners, replace=False))]
-                trajectories = np.stack([self.archive.features(k)[0] for k in ids])
-                diversity = DiscriminabilityReward(discriminator, trajectories, every=self.cfg.rd_every)
-                kind = "discriminator"
-            elif self.cfg.deadlock_breaker:
-                diversity, kind = DistanceReward(self.task, self.archive.policy_features()), "distance (fallback)"
-        elif self.method.diversity == "distance":
-            diversity, kind = DistanceReward(self.task, self.archive.policy_features()), "distance"
-        reward = CombinedReward(
-            reward_model, diversity, self.cfg.beta, self.cfg.reward_scale, self.cfg.standardise_diversity
-        )
-        return reward, kind
+    def policy_reward(
+        self, i: int, reward_model: PreferenceRewardModel, discriminator: Discriminator
+    ) -> tuple[CombinedReward, str]:
+        """Iteration ``i``'s policy reward and the name of its diversity term."""
+        diversity, kind = self.diversity.term(i, self.archive, discriminator)
+        c = self.cfg
+        return CombinedReward(reward_model, diversity, c.beta, c.reward_scale, c.standardise_diversity), kind
 
-    def _learn_policy(self, i: int, reward_fn, reward_model: PreferenceRewardModel) -> tuple[Policy, dict]:
-        def on_step(j: int, total: int, _stats: dict | None = None) -> None:
-            self.progress(
-                {"phase": "policy learning", "iteration": i, "step": j, "steps": total, "queries": self.total_queries}
-            )
-
-        if self.method.off_policy:
-            return self._learn_off_policy(i, reward_model, on_step)
-        resume = None
-        if not self.method.from_scratch and i > 1:
-            resume = torch.load(self.archive.root / f"it-{i - 1:04d}.state.pt", weights_only=False)
-        start = None
-        if self.cfg.init_spread > 0 and resume is None and self.ppo.action_space == "gait":
-            start = random_command(self.task, np.random.default_rng(self._seed("init", i)), self.cfg.init_spread)
-        searched = feature_commands(self.task)
-        result = train_policy(self.ppo, reward_fn, self._seed("train", i), on_step, resume, start, searched)
-        if not self.method.from_scratch:
-            torch.save(result.state, self.archive.root / f"it-{i:04d}.state.pt")
-            stale = self.archive.root / f"it-{i - 2:04d}.state.pt"
-            stale.unlink(missing_ok=True)
-        last = result.history[-1]
-        return result.policy, {
-            "env_steps": result.env_steps,
-            "episode_costs": last["episode_costs"],
-            "lambdas": last["lambdas"],
-        }
-
-    def _learn_off_policy(self, i: int, reward_model: PreferenceRewardModel, on_step) -> tuple[Policy, dict]:
-        """PEBBLE: iteration 1 is the unsupervised pre-training, whose policy gives the first queries; every
-        later iteration relabels the buffer with the new R_H and goes on learning with SAC."""
-        agent = SACAgent(self.ppo, SAC_PRESETS[self.cfg.preset], self._seed("sac", i))
-        try:
-            if i == 1:
-                agent.pretrain(on_step)
-            else:
-                state = torch.load(self.archive.root / f"it-{i - 1:04d}.state.pt", weights_only=False)
-                agent.load_state_dict(state)
-                agent.relabel_and_train(reward_model.step_reward, self.cfg.reward_scale, on_step)
-            torch.save(agent.state_dict(), self.archive.root / f"it-{i:04d}.state.pt")
-            (self.archive.root / f"it-{i - 2:04d}.state.pt").unlink(missing_ok=True)
-            lambdas = agent.multipliers.values.round(4).tolist()
-            info = {
-                "env_steps": agent.batch_steps * agent.env.num_envs,
-                "lambdas": dict(zip([c.name for c in CONSTRAINTS], lambdas, strict=True)),
-            }
-            return agent.policy(), info
-        finally:
-            agent.close()
-
+    # -- evaluation, answers and the logs ------------------------------------------------------------------------
     def _evaluate(self, i: int, policy: Policy) -> tuple[Rollout, Rollout, np.ndarray]:
-        """(evaluation rollout, query bank, f(pi)). The baseline's bank is its stochastic policy's episodes, as
-        PbRL queries come from the experience the policy collects; DAPPER's is the evaluation itself."""
-        self.progress({"phase": "evaluation", "iteration": i, "queries": self.total_queries})
+        """(evaluation rollout, query bank, f(pi)); the query maker decides the bank."""
+        self.progress({"phase": Phase.EVALUATION, "iteration": i, "queries": self.total_queries})
         evaluation = generate_trajectories(policy, self.ppo, self.ppo.eval_episodes, self._seed("eval", i))
-        bank = evaluation
-        if not self.method.policy_to_policy:
-            bank = generate_trajectories(
-                policy,
-                self.ppo,
-                self.ppo.eval_episodes,
-                self._seed("bank", i),
-                action_std=np.asarray(policy.meta["action_std"]),
-            )
+        bank = self.query_maker.bank(i, policy, evaluation)
         return evaluation, bank, np.nanmean(evaluation.episode_features, axis=0)
 
     def _answer(self, queries: list[Query]) -> list[dict]:
         """The ``queries.jsonl`` rows of the queries, once the annotator has labelled them all."""
-        answers = self._collect(queries)
-        return [query_row(q, answers[q.query_id], self.task) for q in queries]
-
-    def _collect(self, queries: list[Query]) -> dict[int, float]:
         self.annotator.request(queries)
         answers: dict[int, float] = {}
         while len(answers) < len(queries):
             answers.update(self.annotator.collect())
             if len(answers) < len(queries):
                 time.sleep(self.cfg.poll_interval)
-        return answers
+        return [query_row(q, answers[q.query_id], self.task) for q in queries]
 
-    def run_iteration(self, i: int) -> dict:
-        t0 = time.perf_counter()
-        reward_model, discriminator, _ = self.reward_models(i - 1)
-        reward_fn, diversity_kind = self._reward(i, reward_model, discriminator)
-        policy, train_info = self._learn_policy(i, reward_fn, reward_model)
-        evaluation, bank, f_pi = self._evaluate(i, policy)
-        current = f"it-{i:04d}"
+    def _log_iteration(
+        self,
+        i: int,
+        rows: list[dict],
+        evaluation: Rollout,
+        f_pi: np.ndarray,
+        diversity_kind: str,
+        timing: dict[str, float],
+        extra: dict,
+    ) -> dict:
+        """Write the iteration's queries, its line and the summary, in that order (a line means it is done)."""
         error = float(d_pref(f_pi, self.task))
-        self.archive.add(ArchiveEntry(current, "learned", i, named(f_pi), error), policy, bank)
-        t1 = time.perf_counter()
-
-        self.progress({"phase": "query collection", "iteration": i, "queries": self.total_queries})
-        n = min(self.cfg.queries_per_iteration, self.cfg.max_queries - self.total_queries)
-        partners = None
-        if self.method.policy_to_policy:
-            taken = {frozenset((q["policy_x"], q["policy_i"])) for q in self.queries}
-            partners = (self.sampler, discriminator, taken)
-        rng = np.random.default_rng(self._seed("queries", i))
-        queries, sample_info = policy_queries(self.archive, i, current, n, self.total_queries, rng, partners)
-        rows = self._answer(queries)
-        t2 = time.perf_counter()
-
-        queries_before = self.total_queries
-        self.queries.extend(rows)
-        _, _, fit_stats = self.reward_models(i)
-        t3 = time.perf_counter()
-
         labels = [r["y"] for r in rows]
         all_labels = [q["y"] for q in self.queries]
         previous_min = min((it["d_pref"] for it in self.iterations), default=math.inf)
-        within = evaluation.within_budgets(self.ppo.cost_limit)
         line = {
             "iteration": i,
-            "policy_id": current,
-            "queries_before": queries_before,
+            "policy_id": f"it-{i:04d}",
+            "queries_before": self.total_queries - len(rows),
             "queries": self.total_queries,
             "discriminable_rate": float(np.mean([y != 0.5 for y in labels])) if labels else None,
             "discriminable_rate_cumulative": float(np.mean([y != 0.5 for y in all_labels])) if all_labels else None,
             "d_pref": error,
             "min_d_pref": min(previous_min, error),
             "features": named(f_pi),
-            "constraint_satisfaction": float(within.mean()),
+            "constraint_satisfaction": float(evaluation.within_budgets(self.ppo.cost_limit).mean()),
             "fall_rate": float(evaluation.fell.mean()),
             "diversity_reward": diversity_kind,
-            "policy_learning_s": t1 - t0,
-            "query_collection_s": t2 - t1,
-            "reward_update_s": t3 - t2,
+            **timing,
             "wall_s": self._wall(),
-            **train_info,
-            **sample_info,
-            **fit_stats,
+            **extra,
         }
         line = json_safe(line)
         append_jsonl(self.out / "queries.jsonl", rows)
         append_jsonl(self.out / "iterations.jsonl", [line])
         self.iterations.append(line)
-        summary = run_summary(self.cfg, self.iterations, self.queries, line["wall_s"])
-        write_json_atomic(self.out / "summary.json", summary)
-        self.progress(
-            {
-                "phase": "iteration done",
-                "iteration": i,
-                "queries": self.total_queries,
-                "d_pref": error,
-                "discriminable_rate": line["discriminable_rate"],
-            }
+        write_json_atomic(
+            self.out / "summary.json", run_summary(self.cfg, self.iterations, self.queries, line["wall_s"])
         )
+        event = {"phase": Phase.ITERATION_DONE, "iteration": i, "queries": self.total_queries, "d_pref": error}
+        self.progress({**event, "discriminable_rate": line["discriminable_rate"]})
         return line
 
 

@@ -1,5 +1,5 @@
-"""The methods compared in the paper, as data: what differs between them is where query pairs come from,
-whether each policy starts from scratch, what R_D is, and SURF's extras."""
+"""The methods compared in the paper, as data: each names its policy learner, its query maker and its diversity
+term, plus SURF's extras to R_H's fit. Light on purpose (no torch): configurations and reports read it."""
 
 from __future__ import annotations
 
@@ -8,33 +8,53 @@ from dataclasses import dataclass
 
 @dataclass(frozen=True)
 class Method:
+    """A method as the parts it is made of; the loop builds each part from its name."""
+
     name: str
-    policy_to_policy: bool
-    """Queries pair the new policy with an archived one (DAPPER); otherwise two episodes of one policy."""
-    from_scratch: bool
-    """A fresh policy after every reward update; otherwise one policy whose training continues."""
+    learner: str
+    """How pi_i comes to be (``trainer.loop.learners.LEARNERS``): "fresh-ppo" (a new policy after every reward
+    update), "continued-ppo" (one policy whose training goes on) or "sac" (PEBBLE's relabelled replay buffer)."""
+    queries: str
+    """Where query pairs come from (``trainer.loop.experiment``): "policy-to-policy" (the new policy against
+    an archived one, DAPPER) or "within-policy" (two episodes of one policy)."""
     diversity: str | None
     """R_D: "discriminator" (D), "distance" (Ours-DM's feature distance) or None (beta = 0)."""
     pseudo_labels: bool = False
     """SURF: confident predictions on unlabelled pairs become labels."""
     crop: bool = False
     """SURF: temporal cropping of both sides of every training pair."""
-    off_policy: bool = False
-    """PEBBLE: state-entropy pre-training, then SAC on a replay buffer relabelled after each reward update."""
     description: str = ""
+
+    @property
+    def policy_to_policy(self) -> bool:
+        return self.queries == "policy-to-policy"
 
 
 METHODS: dict[str, Method] = {
     m.name: m
     for m in (
-        Method("dapper", True, True, "discriminator", description="DAPPER: policy-to-policy queries, R_D from D"),
-        Method("dapper-no-rd", True, True, None, description="Ours w/o R_D (beta = 0)"),
-        Method("dapper-dm", True, True, "distance", description="Ours-DM: R_D = mean feature distance, maximised"),
-        Method("baseline", False, False, None, description="PbRL baseline: one policy, episode pairs"),
+        Method(
+            "dapper",
+            "fresh-ppo",
+            "policy-to-policy",
+            "discriminator",
+            description="DAPPER: policy-to-policy queries, R_D from D",
+        ),
+        Method("dapper-no-rd", "fresh-ppo", "policy-to-policy", None, description="Ours w/o R_D (beta = 0)"),
+        Method(
+            "dapper-dm",
+            "fresh-ppo",
+            "policy-to-policy",
+            "distance",
+            description="Ours-DM: R_D = mean feature distance, maximised",
+        ),
+        Method(
+            "baseline", "continued-ppo", "within-policy", None, description="PbRL baseline: one policy, episode pairs"
+        ),
         Method(
             "surf",
-            False,
-            False,
+            "continued-ppo",
+            "within-policy",
             None,
             pseudo_labels=True,
             crop=True,
@@ -42,10 +62,9 @@ METHODS: dict[str, Method] = {
         ),
         Method(
             "pebble",
-            False,
-            False,
+            "sac",
+            "within-policy",
             None,
-            off_policy=True,
             description="PEBBLE: state-entropy pre-training, SAC, buffer relabelled after each reward update",
         ),
     )

@@ -1,67 +1,179 @@
-"""Which trajectory pairs a run asks about: seed pairs before iteration 1, then the new policy's queries.
+"""Query makers: which trajectory pairs a method asks about.
 
-Functions of the archive and a generator only, so the loop decides when to ask and these decide what.
+Policy-to-policy (DAPPER and its ablations) pairs the new policy's trajectory with an archived policy's, the
+partner drawn by D; its archive starts with seed policies, and pairs of seeds are asked before iteration 1.
+Within-policy (the PbRL baseline, SURF, PEBBLE) pairs two episodes of the current policy's own experience.
+Both decide the policy's query bank (the episodes stored for queries and clips) and what to ask; the loop decides
+when.
 """
 
 from __future__ import annotations
 
+from typing import Protocol
+
 import numpy as np
 
 from trainer.annotators import Query
-from trainer.preference.archive import PolicyArchive
+from trainer.features.extractor import d_pref
+from trainer.features.tasks import Task, named
+from trainer.loop.learners import SeedFn
+from trainer.loop.progress import Phase, ProgressFn
+from trainer.preference.archive import ArchiveEntry, PolicyArchive, seed_policy
+from trainer.preference.commands import seed_commands
 from trainer.preference.discriminator import Discriminator
 from trainer.preference.sampler import QuerySampler
+from trainer.rl.config import LagrangianPPOConfig
+from trainer.rl.evaluate import Rollout, generate_trajectories
+from trainer.rl.policy import Policy
 
 
-def seed_pair_queries(
-    archive: PolicyArchive, total: int, first: int, count: int, rng: np.random.Generator
-) -> list[Query]:
-    """Queries ``first`` .. ``first + count - 1`` of one draw of ``total`` distinct seed pairs (iteration 0):
-    pairs uniform (D knows nothing yet), sides and episodes at random. The whole draw is made every time, so
-    a run that stopped inside it asks the rest of the same queries."""
-    seeds = archive.ids("seed")
-    pairs = [(a, b) for k, a in enumerate(seeds) for b in seeds[k + 1 :]]
-    picks = rng.choice(len(pairs), size=total, replace=False)
-    flips, draws = rng.random(total) < 0.5, rng.random((total, 2))
-    queries = []
-    for k in range(first, first + count):
-        x, i = pairs[picks[k]][::-1] if flips[k] else pairs[picks[k]]
-        bank_x, bank_i = archive.features(x), archive.features(i)
-        ex, ei = int(draws[k, 0] * len(bank_x)), int(draws[k, 1] * len(bank_i))
-        queries.append(Query(k, 0, x, ex, i, ei, bank_x[ex], bank_i[ei]))
-    return queries
+class QueryMaker(Protocol):
+    needs_discriminator: bool
+    """Partner sampling needs D; queries within one policy do not, so D is neither fitted nor used."""
+
+    def seed_archive(self, archive: PolicyArchive, progress: ProgressFn) -> None: ...
+
+    def seed_queries(
+        self, archive: PolicyArchive, total: int, first: int, count: int, rng: np.random.Generator
+    ) -> list[Query]: ...
+
+    def bank(self, i: int, policy: Policy, evaluation: Rollout) -> Rollout: ...
+
+    def make(
+        self,
+        archive: PolicyArchive,
+        iteration: int,
+        current: str,
+        n: int,
+        first_id: int,
+        rng: np.random.Generator,
+        discriminator: Discriminator,
+        asked: set[frozenset[str]],
+    ) -> tuple[list[Query], dict]: ...
 
 
-def policy_queries(
-    archive: PolicyArchive,
-    iteration: int,
-    current: str,
-    n: int,
-    first_id: int,
-    rng: np.random.Generator,
-    partners: tuple[QuerySampler, Discriminator, set[frozenset[str]]] | None,
-) -> tuple[list[Query], dict]:
-    """Up to ``n`` queries with the current policy's episodes on the i side. ``partners`` (sampler, D, pairs
-    already asked): policy-to-policy, an archived partner per query drawn by D; None: two distinct episodes of
-    the current policy (the PbRL baseline)."""
-    bank_i = archive.features(current)
-    info: dict = {}
-    if partners is not None:
-        sampler, discriminator, taken = partners
+class PolicyToPolicy:
+    """Queries between policies: the new policy (i side) against an archived partner (x side) per query."""
+
+    needs_discriminator = True
+
+    def __init__(
+        self,
+        sampler: QuerySampler,
+        ppo: LagrangianPPOConfig,
+        task: Task,
+        seed: SeedFn,
+        seed_policies: int,
+        seed_design: str,
+    ) -> None:
+        self.sampler, self.ppo, self.task, self.seed = sampler, ppo, task, seed
+        self.seed_policies, self.seed_design = seed_policies, seed_design
+
+    def seed_archive(self, archive: PolicyArchive, progress: ProgressFn) -> None:
+        """Fixed gait commands spread over the controller's range on the task's features: iteration 1's
+        partners. Only their rollouts are stored; nothing is trained."""
+        have = len(archive.ids("seed"))
+        if have >= self.seed_policies:
+            return
+        commands = seed_commands(self.task, self.seed_policies, self.seed_design, self.seed)
+        for k in range(have, self.seed_policies):
+            progress({"phase": Phase.SEEDING_ARCHIVE, "iteration": 0, "step": k, "steps": self.seed_policies})
+            policy = seed_policy(commands[k])
+            rollout = generate_trajectories(policy, self.ppo, self.ppo.eval_episodes, self.seed("seed-rollout", k))
+            f_pi = np.nanmean(rollout.episode_features, axis=0)
+            entry = ArchiveEntry(f"seed-{k:02d}", "seed", 0, named(f_pi), float(d_pref(f_pi, self.task)))
+            archive.add(entry, policy, rollout)
+
+    def bank(self, i: int, policy: Policy, evaluation: Rollout) -> Rollout:
+        return evaluation
+
+    def seed_queries(
+        self, archive: PolicyArchive, total: int, first: int, count: int, rng: np.random.Generator
+    ) -> list[Query]:
+        """Queries ``first`` .. ``first + count - 1`` of one draw of ``total`` distinct seed pairs (iteration
+        0): pairs uniform (D knows nothing yet), sides and episodes at random. The whole draw is made every
+        time, so a run that stopped inside it asks the rest of the same queries."""
+        seeds = archive.ids("seed")
+        pairs = [(a, b) for k, a in enumerate(seeds) for b in seeds[k + 1 :]]
+        picks = rng.choice(len(pairs), size=total, replace=False)
+        flips, draws = rng.random(total) < 0.5, rng.random((total, 2))
+        queries = []
+        for k in range(first, first + count):
+            x, i = pairs[picks[k]][::-1] if flips[k] else pairs[picks[k]]
+            bank_x, bank_i = archive.features(x), archive.features(i)
+            ex, ei = int(draws[k, 0] * len(bank_x)), int(draws[k, 1] * len(bank_i))
+            queries.append(Query(k, 0, x, ex, i, ei, bank_x[ex], bank_i[ei]))
+        return queries
+
+    def make(
+        self,
+        archive: PolicyArchive,
+        iteration: int,
+        current: str,
+        n: int,
+        first_id: int,
+        rng: np.random.Generator,
+        discriminator: Discriminator,
+        asked: set[frozenset[str]],
+    ) -> tuple[list[Query], dict]:
+        """Up to ``n`` queries, each against a partner that the sampler draws by D's verdict on it."""
+        bank_i = archive.features(current)
         candidates = [k for k in archive.ids() if k != current]
         if discriminator.trained:
             probs = np.array([discriminator.prob(archive.features(k)[0], bank_i[0]) for k in candidates])
         else:
             probs = np.full(len(candidates), 0.5)
-        chosen = sampler.sample(candidates, probs, n, rng, current, taken)
-        info["partner_d_mean"] = float(probs.mean()) if len(probs) else None
+        chosen = self.sampler.sample(candidates, probs, n, rng, current, asked)
+        info = {"partner_d_mean": float(probs.mean()) if len(probs) else None}
         pairs = [(x, int(rng.integers(len(archive.features(x)))), int(rng.integers(len(bank_i)))) for x in chosen]
-    else:
-        first = rng.choice(len(bank_i), size=n, replace=len(bank_i) < 2 * n)
-        second = (first + rng.integers(1, len(bank_i), size=n)) % len(bank_i)
+        return _queries(archive, iteration, current, first_id, pairs), info
+
+
+class WithinPolicy:
+    """Queries between two distinct episodes of the current policy, drawn from its stochastic experience, as
+    PbRL queries come from the data the policy collects."""
+
+    needs_discriminator = False
+
+    def __init__(self, ppo: LagrangianPPOConfig, seed: SeedFn) -> None:
+        self.ppo, self.seed = ppo, seed
+
+    def seed_archive(self, archive: PolicyArchive, progress: ProgressFn) -> None:
+        """No seeds: the first queries are between episodes of the first policy."""
+
+    def seed_queries(
+        self, archive: PolicyArchive, total: int, first: int, count: int, rng: np.random.Generator
+    ) -> list[Query]:
+        return []
+
+    def bank(self, i: int, policy: Policy, evaluation: Rollout) -> Rollout:
+        std = np.asarray(policy.meta["action_std"])
+        return generate_trajectories(policy, self.ppo, self.ppo.eval_episodes, self.seed("bank", i), action_std=std)
+
+    def make(
+        self,
+        archive: PolicyArchive,
+        iteration: int,
+        current: str,
+        n: int,
+        first_id: int,
+        rng: np.random.Generator,
+        discriminator: Discriminator,
+        asked: set[frozenset[str]],
+    ) -> tuple[list[Query], dict]:
+        size = len(archive.features(current))
+        first = rng.choice(size, size=n, replace=size < 2 * n)
+        second = (first + rng.integers(1, size, size=n)) % size
         pairs = [(current, int(a), int(b)) for a, b in zip(first, second, strict=True)]
-    queries = [
+        return _queries(archive, iteration, current, first_id, pairs), {}
+
+
+def _queries(
+    archive: PolicyArchive, iteration: int, current: str, first_id: int, pairs: list[tuple[str, int, int]]
+) -> list[Query]:
+    """Queries from (x policy, x episode, i episode) triples, the current policy's episodes on the i side."""
+    bank_i = archive.features(current)
+    return [
         Query(first_id + k, iteration, x, ex, current, ei, archive.features(x)[ex], bank_i[ei])
         for k, (x, ex, ei) in enumerate(pairs)
     ]
-    return queries, info
