@@ -33,10 +33,9 @@ class ExperimentConfig:
     """N."""
     alpha: float = 5.0
     """Query-sampling temperature. The paper's 1e-3 makes sampling uniform (D is a probability, so the weights
-    differ by at most 0.1 %): on Posture/medium 9.5-22 % of queries were decided, fewer as the archive filled
-    with alike learned policies, and 1 of 4 seeds converged; at 5 the partners D deems discriminable are asked
-    again with each new policy, 21-26 % were decided and 3 of 4 seeds converged within 100 queries
-    (docs/results/README.md, third extension)."""
+    differ by at most 0.1 %), and the decided share falls as the archive fills with alike learned policies; at 5
+    the partners D deems discriminable are asked again with each new policy, which decided more queries and
+    converged on more seeds (docs/results/README.md, third extension)."""
     beta: float = 0.6
     seed_policies: int | None = None
     """Archive seeds for policy-to-policy methods; None: 10 with the gait action space, 0 with raw joints."""
@@ -44,7 +43,8 @@ class ExperimentConfig:
     stop_at_convergence: bool = True
     deadlock_breaker: bool = True
     """While D has not seen both kinds of label (all "can't decide" so far, or none), DAPPER's R_D falls back to
-    Ours-DM's distance term, the label-free diversity push that broke every deadlock in the cartoon study."""
+    Ours-DM's distance term: without labels of both kinds R_D is flat, and a label-free diversity push is what
+    gets such a loop out of its deadlock (docs/benchmarks.md, evidence behind the code's defaults)."""
     ties: bool = True
     """R_H also fits "can't decide" labels, as equal returns (y = 0.5, B-Pref's equal labels); False: decided
     labels only, as the paper. At a threshold a tie says two trajectories are close in preference, which decided
@@ -52,16 +52,16 @@ class ExperimentConfig:
     lies on the edge of the box, and a learner that reaches R_H's optimum goes there every iteration
     (docs/results/README.md)."""
     reward_scale: float = 0.15
-    """r is scaled to the stand-in reward's size, which the PPO presets were tuned on. With R_H fitted on 400
-    threshold-0 labels (nearly -d_pref), a fast-preset policy reached d_pref 0.038 at satisfaction 0.95 with
-    0.15, and 0.029 at satisfaction 0.75 with 0.3: larger rewards outweigh the constraint multipliers."""
+    """r is scaled to the stand-in reward's size, which the PPO presets were tuned on: larger rewards outweigh
+    the constraint multipliers (docs/benchmarks.md, evidence behind the code's defaults)."""
     rd_partners: int = 24
     """R_D averages D over at most this many archived policies (a seeded subset per iteration): D runs for
-    every environment and step against each of them, about 0.1 ms per partner and step on 2 cores."""
+    every environment and step against each of them, so its cost grows with the partners (docs/benchmarks.md,
+    evidence behind the code's defaults)."""
     rd_every: int = 8
     """R_D scores D against the partners on every rd_every-th step of an episode only, paying rd_every times its
-    value there (``DiscriminabilityReward``): on this machine 1.8 instead of 11.7 ms per step of 256 robots against
-    24 partners, with the same episode return to 0.5 % (docs/benchmarks.md)."""
+    value there (``DiscriminabilityReward``): a fraction of the cost for nearly the same episode return
+    (docs/benchmarks.md, R_D's cost)."""
     seed_queries: int | None = None
     """Queries between pairs of archive seeds before iteration 1 (iteration 0 in ``queries.jsonl``, counted like
     every other query); None: one batch of N (fewer if the seeds have fewer pairs), 0 for methods without an
@@ -70,18 +70,18 @@ class ExperimentConfig:
     of both kinds (docs/results/README.md)."""
     seed_design: str = "corners"
     """How the archive's seed commands are drawn: "stratified" (a Latin hypercube on the task's features),
-    "corners" (the command box's corners, then a Latin hypercube) or "uniform" (independent draws, the design
-    before 2026-12-14); ``seed_commands``."""
+    "corners" (the command box's corners, then a Latin hypercube) or "uniform" (independent draws, the design of
+    stored runs older than this field, ``ADDED_LATER``); ``seed_commands``."""
     standardise_diversity: bool = False
     """Standardise R_D over the feature box like R_H, so that beta weighs terms of the same spread (the paper's
     R_D is D's probability, in [0, 1])."""
     init_spread: float = 0.5
     """Each from-scratch policy starts at a command drawn uniformly in +-init_spread (action units) on the task's
     features instead of at the controller's neutral gait (0: always neutral; the baseline draws once). Random
-    starts spread the learned policies four-fold (body-height sd 5-7 cm against 1.3-2), which every converged
-    run needed."""
+    starts spread the learned policies, and every run that converged had them (docs/results/README.md, second
+    and third extensions)."""
     ppo_iterations: int | None = None
-    """J override, e.g. the baseline's J in {300, 30, 10} of the calculation-time study."""
+    """J override, e.g. the baseline's J in {300, 30, 10} of the paper's calculation-time study."""
     nthread: int | None = None
     poll_interval: float = 1.0
     """Seconds between checks for labels of an annotator that answers later (a human through the database)."""

@@ -40,17 +40,16 @@ def seed_commands(task: Task, n: int, design: str, seed_of: Callable[..., int]) 
 
     "stratified": a Latin hypercube in +-0.8, i.e. each feature's range cut into n equal strata with one seed in
     each, from the generator ``seed_of("seed-design")``. Independent uniform draws ("uniform", one generator
-    ``seed_of("seed-policy", k)`` per seed, the design of runs made before 2026-12-14) left every extreme seed of
-    one Posture run on the same side (all three seeds that learned policies could be told apart from leaned
-    back), so R_H only learned "lean forward" and its optimum sat in a corner of the box; stratified seeds put
-    partners far out on both sides of every feature.
+    ``seed_of("seed-policy", k)`` per seed, kept so that stored runs of that design replay) can put every extreme
+    seed on the same side of a feature, and then R_H only learns "away from that side" and its optimum sits in a
+    corner of the box; stratified seeds put partners far out on both sides of every feature
+    (docs/results/README.md, second extension).
 
     "corners": the corners of that box (+-0.8 on every task feature; all of them when there are at most n,
     else n distinct ones drawn from ``seed_of("seed-design")``), the rest a stratified fill. A pair is decided
-    only when the two d_pref differ by more than the threshold, and the corners sit farthest from f*: on
-    Posture 0.47-0.60 (at +-1 the robot falls in up to 91 % of episodes), where a Latin hypercube's seeds of
-    one run were at most 0.49 away and a learned policy 0.3 from f* had no partner that the medium threshold
-    (0.3) could tell apart (docs/results/README.md).
+    only when the two d_pref differ by more than the threshold, and the corners are the commands farthest from f*
+    that the robot walks without falling, so a learned policy far from f* still has a partner the threshold can
+    tell apart, which a Latin hypercube's seeds need not give (docs/results/README.md).
     """
     if design == "uniform":
         rngs = [np.random.default_rng(seed_of("seed-policy", k)) for k in range(n)]

@@ -34,8 +34,8 @@ class DiscriminatorConfig:
     learning_rate: float = 1e-3
     weight_decay: float = 1e-4
     gradient_steps: int = 1000
-    """Telling pairs apart is |d_pref(a) - d_pref(b)| > threshold, a folded function: 300 steps left D at 63 %
-    held-out accuracy on random Posture pairs, 1000 at 86 %."""
+    """Telling pairs apart is |d_pref(a) - d_pref(b)| > threshold, a folded function that D learns far better with
+    this many steps than with a few hundred (docs/benchmarks.md, evidence behind the code's defaults)."""
     batch_size: int = 128
     min_prefix: int = 8
     """Shortest prefix used in training (steps): R_D starts to matter after a few steps of an episode."""

@@ -44,9 +44,8 @@ class PreferenceRewardConfig:
     """Fit "can't decide" too, as y = 0.5."""
     fit_stride: int = 4
     """Fitting sees every fit_stride-th step of each trajectory: the features move slowly along an episode, so a
-    return over a quarter of the steps ranks trajectories as the full one does (rank correlation 0.99995 on
-    random Posture pairs) at a quarter of the cost (docs/benchmarks.md); ``returns`` and ``step_reward`` still
-    use every step."""
+    return over a quarter of the steps ranks trajectories as the full one does at a quarter of the cost
+    (docs/benchmarks.md, R_H's fit on every 4th step); ``returns`` and ``step_reward`` still use every step."""
 
 
 def mlp(inputs: int, hidden: tuple[int, ...], outputs: int) -> nn.Sequential:

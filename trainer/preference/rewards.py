@@ -105,10 +105,10 @@ class CombinedReward:
     """r = scale * ((1 - beta) R_H + beta R_D), R_H standardised over the feature box, R_D in [0, 1] or, with
     ``standardise_diversity``, standardised over the box like R_H.
 
-    ``scale`` brings r to the size of the stand-in reward -d_pref that the PPO presets were tuned on (its spread
-    over the Posture box is about 0.14), so the Lagrange multipliers keep their meaning. Left in [0, 1], R_D
-    varies several times less over the box than the standardised R_H (spreads 1 and ~0.3 in a Posture run), so
-    beta = 0.6 weighs it far less than 60 %; standardising both makes beta the share it says.
+    ``scale`` brings r to the size of the stand-in reward -d_pref that the PPO presets were tuned on, so the
+    Lagrange multipliers keep their meaning (docs/benchmarks.md, evidence behind the code's defaults). Left in
+    [0, 1], R_D varies several times less over the box than the standardised R_H (docs/results/README.md, second
+    extension), so beta = 0.6 weighs it far less than 60 %; standardising both makes beta the share it says.
     """
 
     def __init__(

@@ -2,9 +2,9 @@
 
 OpenCV's wheels have no H.264 encoder, and mp4v (MPEG-4 part 2) does not play in browsers; VP8 and VP9 in WebM
 do. Clips are VP8, VP9 the fallback: OpenCV's writer offers no encoder speed setting, and at its defaults VP9
-took 3.3 s for a 1.3 s clip at 480 x 270 against VP8's 2.0 s (rendering included; the same 38.6 dB PSNR to the
-rendered frames, files 26 % larger), time that annotators wait for after every policy. Shadows are off: on a
-software (llvmpipe) renderer they cost about ten times the frame rate.
+is much slower than VP8 at the same quality, time that annotators wait for after every policy. Shadows are off:
+on a software (llvmpipe) renderer they cost most of the frame rate (docs/benchmarks.md, evidence behind the
+code's defaults).
 """
 
 from __future__ import annotations

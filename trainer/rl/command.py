@@ -3,29 +3,28 @@
 Why: the paper's features are trajectory means of quantities the gait controller already tracks (body height,
 incline, gait cycle, phase offsets), so what a policy has to learn is *which* command to hold, to a precision of a
 few millimetres and a fraction of a degree. PPO's Gaussian noise, drawn afresh every 20 ms, averages out over a
-stride and spends the velocity budgets while the policy learns to walk under it; its final mean stopped 1 cm
-and more from the target (docs/benchmarks.md). Here each sampled command is held for whole episodes
+stride and spends the velocity budgets while the policy learns to walk under it, and its final mean stops short
+of that precision (docs/benchmarks.md, PPO gait learner). Here each sampled command is held for whole episodes
 (exploration in parameter space, as in evolution strategies), the episode returns under the caller's reward rank
 the samples, and CMA-ES (Hansen's ``cma`` package) moves the command distribution. The controller in the
 environment does all the feedback; the policy is state-independent.
 
 Each command is scored on ``episodes_per_candidate`` episodes whose starts, drawn afresh every generation from
 the pool of walking states, all candidates share (common random numbers). An episode's mean body height moves
-by up to a centimetre with the height it starts at, more than the precision asked of the search, so with one
-random start per sample the ranking followed the starts' luck; shared starts leave only the commands to tell
-the samples apart, and several per candidate keep the search from fitting one start.
+with the height it starts at by more than the precision asked of the search, so with one random start per sample
+the ranking follows the starts' luck (docs/benchmarks.md, `fast` preset); shared starts leave only the commands to
+tell the samples apart, and several per candidate keep the search from fitting one start.
 
 The search moves only the commands of the features the reward judges (``searched``; the caller knows the
-task), the rest hold the controller's nominal gait: searched as well, speed, turning and swing height drifted
-where the reward is flat and took the robot out of the budgets more often (Posture within budgets 0.84
-against 0.95 on the same seed, docs/benchmarks.md).
+task), the rest hold the controller's nominal gait: searched as well, speed, turning and swing height drift
+where the reward is flat and take the robot out of the budgets more often (docs/benchmarks.md, `fast` preset).
 
 The constraints enter as an exact penalty on each episode's excess over the budget d: an episode within every
 budget pays nothing, one that spends k steps too many on a constraint pays ``excess_penalty * k / T`` plus a
-fixed ``violation_penalty``. A Lagrangian on the mean cost (as in PPO) charged the population's exploration costs
-to the mean command and pulled it off target while the mean itself was within budget; without the fixed charge,
-episodes a step or two over budget cost almost nothing and the search settled where a quarter of them broke a
-budget.
+fixed ``violation_penalty``. A Lagrangian on the mean cost (as in PPO) charges the population's exploration costs
+to the mean command and pulls it off target while the mean itself is within budget; without the fixed charge,
+episodes a step or two over budget cost almost nothing and the search settles where many of them break a budget
+(docs/benchmarks.md, `fast` preset).
 """
 
 from __future__ import annotations

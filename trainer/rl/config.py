@@ -46,8 +46,8 @@ class LagrangianPPOConfig:
     lambda_init: float = 0.0
     lambda_max: float = 1.0
     """Cap of each multiplier: a violated step then costs at most as much as the task reward can vary in a step
-    (order one). With a cap of 10 the multipliers, driven up by exploration noise early in training, drowned the
-    task reward: the fast preset met the constraints and ignored the features (d_pref 0.15 against 0.06)."""
+    (order one). A much higher cap lets the multipliers, driven up by exploration noise early in training, drown
+    the task reward (docs/benchmarks.md, evidence behind the code's defaults)."""
     alive_bonus: float = 1.0
     """Added to every step's reward so that a reward of the form -distance never makes falling attractive."""
     fall_penalty: float = 10.0
@@ -55,9 +55,9 @@ class LagrangianPPOConfig:
     """Command search: price of each step an episode spends beyond a constraint's budget d, in units of the
     per-step reward (PPO prices violations with the Lagrange multipliers instead)."""
     violation_penalty: float = 0.1
-    """Command search: fixed charge of an episode that breaks any budget, in units of the per-step reward. With
-    0.02 the perfect reward's Posture policies kept 0.67-0.98 of episodes within budgets (d_pref 0.0002-0.004);
-    with 0.1, 0.92-0.95 on the two worst seeds, and d_pref no worse (docs/benchmarks.md)."""
+    """Command search: fixed charge of an episode that breaks any budget, in units of the per-step reward. A
+    smaller charge left some Posture seeds well short of the budgets; this one keeps them within budgets at no
+    cost in d_pref (docs/benchmarks.md, `fast` preset)."""
     episodes_per_candidate: int = 8
     """Command search: episodes each sampled command is scored on, from starts that every candidate of the
     generation shares, so the population is ``num_envs / episodes_per_candidate`` commands."""

@@ -25,8 +25,8 @@ class FeatureTargetReward:
 
     Its return is not the annotator's criterion: a sum of per-step distances is smallest where the typical step
     is on target, while d_pref judges the trajectory mean, which the first steps of an episode (the trunk coming
-    down from the start pool's 52 cm) pull off target. PPO needs the dense signal; the command search takes
-    ``EpisodeTargetReward``.
+    down from the start pool's height) pull off target (docs/benchmarks.md, `fast` preset). PPO needs the dense
+    signal; the command search takes ``EpisodeTargetReward``.
     """
 
     def __init__(self, task: Task) -> None:

@@ -164,7 +164,8 @@ class SACAgent:
         n_obs, n_act = self.env.num_obs, self.env.num_actions
         self.actor = _Actor(n_obs, n_act, cfg.hidden_dims)
         # Start at the controller's nominal gait with the PPO presets' per-dimension noise: uniformly random
-        # gait commands (SAC's usual start) made 64 % of pre-training episodes fall.
+        # gait commands (SAC's usual start) make most pre-training episodes fall (docs/benchmarks.md, evidence
+        # behind the code's defaults).
         self.exploration = ppo.init_std * self.env.exploration
         with torch.no_grad():
             last = self.actor.net[-1]

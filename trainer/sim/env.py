@@ -10,8 +10,9 @@ policy drives the gait controller, the environment first lets every robot walk f
 planted start (trunk at a random height in ``init_height`` moving at ``init_speed`` m/s, feet under the hips, the
 gait clock at a random phase) with random constant height, incline and cycle commands, and keeps the states of
 the robots still up as a pool of start states (with the controller's clock and filters); each episode starts
-from one of them, turned to heading 0 at the origin. A planted start alone cost about 40 of the 128 steps in
-the velocity budget: the robot first brakes to 0.4 m/s. Joint-space policies start planted.
+from one of them, turned to heading 0 at the origin. A planted start alone spends the velocity budget, because
+the robot first brakes (docs/benchmarks.md, evidence behind the code's defaults). Joint-space policies start
+planted.
 """
 
 from __future__ import annotations
@@ -162,9 +163,9 @@ class QuadrupedEnv:
         """Spread the episode clocks uniformly over the episode length (first episodes end early).
 
         Training batches are a few dozen steps of every environment; with all episodes started together, each
-        batch saw one stretch of the episode only (steps 0-31, then 32-63, ...), and its costs swung between
-        24 and 60-75 steps per episode from one PPO iteration to the next. rsl_rl's runner offers the same
-        spread (``init_at_random_ep_len``) for the same reason.
+        batch sees one stretch of the episode only and its costs swing from one PPO iteration to the next
+        (docs/benchmarks.md, Notes: staggered episodes). rsl_rl's runner offers the same spread
+        (``init_at_random_ep_len``) for the same reason.
         """
         self.episode_step[:] = self.rng.integers(0, self.episode_length, size=self.num_envs)
 
@@ -281,9 +282,9 @@ class QuadrupedEnv:
         self._reset_idx(done_idx)
         return StepBatch(
             obs=self._observe(),
-            # For a row that just restarted, the critic still sees the finished episode's last features. Blanking
-            # them (the tidier choice) made 3 of 4 posture seeds settle 5 cm too low (d_pref 0.11-0.14 against
-            # 0.015-0.043): the features the policy just produced help the value estimate of its next episode.
+            # For a row that just restarted, the critic still sees the finished episode's last features: the
+            # features the policy just produced help the value estimate of its next episode, and blanking them (the
+            # tidier choice) made posture policies settle too low (docs/benchmarks.md, Notes).
             privileged=self.privileged(features),
             features=features,
             velocity=v_head[:, :2],

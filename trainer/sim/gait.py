@@ -1,8 +1,8 @@
 """A gait controller with balance feedback that a from-scratch PPO policy modulates (the `fast` action space).
 
-Why it exists: feasibility probes on a 2-core machine showed that PPO on raw joint targets
-learns to stand still, and that an open-loop trot generator falls 93 % of the time; with foot placement and
-attitude feedback under the policy, walking criteria were met in one to three minutes on two cores. The policy
+Why it exists: PPO on raw joint targets learns to stand still and an open-loop trot generator falls most of the
+time, while with foot placement and attitude feedback under the policy the walking criteria are met within
+minutes on two cores (docs/benchmarks.md, evidence behind the code's defaults). The policy
 sets what the paper's features measure (body height, incline, gait cycle, phase offsets) plus speed commands and
 per-foot residuals; this controller turns those into joint position targets every policy step:
 
@@ -55,12 +55,13 @@ class GaitControllerConfig:
     """Actuator stiffness [N m/rad], so that tau / Kp is the position offset that produces tau."""
     duty: float = 0.5
     swing_height: float = 0.078
-    """Swing apex [m]. 0.10 m fell; 0.06 m scuffed and capped the speed near 0.75 m/s."""
+    """Swing apex [m]: higher swings fell, lower ones scuffed and capped the speed (docs/benchmarks.md, evidence
+    behind the code's defaults)."""
     height_range: tuple[float, float, float] = (0.25, 0.52, 0.65)
     """Body height command [m]: (action -1, action 0, action +1). Neutral is not a task target on purpose."""
     height_rate: float = 0.5
-    """Fastest change of the body height command [m/s]: crouching from 52 to 32 cm within a few steps made the
-    robot stumble (75 % of robots outside the velocity margin for 0.5 s); at 0.5 m/s it takes 0.4 s."""
+    """Fastest change of the body height command [m/s]: a crouch within a few steps makes the robot stumble out of
+    the velocity margin (docs/benchmarks.md, evidence behind the code's defaults)."""
     incline_range_deg: float = 12.0
     cycle_range: tuple[float, float, float] = (0.2, 0.4, 0.8)
     """Gait cycle command [s]: (action -1, action 0, action +1)."""
@@ -82,8 +83,8 @@ class GaitControllerConfig:
     """Yaw-rate command per radian of heading error."""
     heading_integral_gain: float = 4.0
     """Yaw-rate command per radian-second of accumulated heading error: a deterministic policy's commands can
-    turn the robot steadily (12 deg in 2.5 s with the proportional loop alone), which only integral action
-    removes."""
+    turn the robot steadily, which only integral action removes (docs/benchmarks.md, evidence behind the code's
+    defaults)."""
 
     yaw_rate_gain: float = 21.0
     """Yaw moment per rad/s of yaw-rate error, from lateral foot forces [N m s/rad]."""
@@ -101,7 +102,8 @@ class GaitControllerConfig:
     height_pd: tuple[float, float] = (3000.0, 235.0)
     pitch_pd: tuple[float, float] = (195.0, 51.0)
     pitch_integral: float = 600.0
-    """Integral gain of the incline loop [N m/(rad s)]: without it the trunk settled 1.5 deg nose-up at 1 m/s."""
+    """Integral gain of the incline loop [N m/(rad s)]: without it the walking trunk settles nose-up
+    (docs/benchmarks.md, evidence behind the code's defaults)."""
     roll_pd: tuple[float, float] = (115.0, 11.0)
     pendulum_compensation: float = 0.55
     """Share of the inverted-pendulum force that a horizontal stance-force feed-forward cancels: a stiff stance
@@ -116,8 +118,8 @@ N_GAIT_ACTIONS = N_COMMANDS + 12
 """The gait commands, then 4 x (x, y, z) foot residuals."""
 GAIT_EXPLORATION = np.array([1.0, 1.0, 0.7, 0.3, 0.3, 0.3, 0.7, 0.7, 0.7, 0.5] + [0.3] * 12)
 """Relative exploration noise per action (the command search's initial spread per command, PPO's initial noise).
-A phase offset or foot residual that moves as far as a body-height command shakes the gait apart: with equal
-per-step noise a PPO policy spent 124 of 128 steps outside the velocity margin."""
+A phase offset or foot residual that moves as far as a body-height command shakes the gait apart and spends the
+velocity budget (docs/benchmarks.md, evidence behind the code's defaults)."""
 
 
 def _piecewise(a: np.ndarray, lo_mid_hi: tuple[float, float, float]) -> np.ndarray:
@@ -258,7 +260,7 @@ class GaitController:
 
         # Stance-force feed-forward: weight share plus height, pitch and roll PD, as ground reaction forces.
         # The clock's stance legs carry the feed-forward even before they touch down: loading only the feet
-        # measured on the ground made 84 % of 64 robots fall within 2.56 s, against 3 % this way.
+        # measured on the ground made most robots fall (docs/benchmarks.md, evidence behind the code's defaults).
         share = np.where(stance, 1.0 / np.maximum(stance.sum(axis=1, keepdims=True), 1), 0.0)
         vz = lin_vel_world[:, 2]
         f_total = c.mass * c.gravity + c.height_pd[0] * (self.height - height) - c.height_pd[1] * vz
@@ -280,7 +282,7 @@ class GaitController:
         fz += m_roll[:, None] * hy_c / hy_norm
         fz = np.clip(fz, 0.0, 2.0 * c.mass * c.gravity) * stance
         # A yaw moment from opposite lateral pushes of front and hind feet drives the yaw rate to the heading
-        # loop's; position sweeps alone turned the robot at about 40 % of the commanded rate.
+        # loop's; position sweeps alone turn the robot well short of the commanded rate (docs/benchmarks.md).
         m_yaw = c.yaw_rate_gain * (yaw_rate - omega_world[:, 2])
         fy = m_yaw[:, None] * hx_c / hx_norm
         fy = np.clip(fy, -c.friction_share * fz, c.friction_share * fz)

@@ -121,7 +121,8 @@ def rot_z(angle: np.ndarray) -> np.ndarray:
 
 
 def rotate(rot: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """R v for batches of rotations (N, 3, 3) and vectors (N, 3) or (N, L, 3) (matmul, not einsum: 5x faster)."""
+    """R v for batches of rotations (N, 3, 3) and vectors (N, 3) or (N, L, 3); matmul, not einsum, which is several
+    times slower here (docs/benchmarks.md, evidence behind the code's defaults)."""
     if v.ndim == 2:
         return np.matmul(rot, v[:, :, None])[:, :, 0]
     return np.matmul(v, rot.transpose(0, 2, 1))
