@@ -1,6 +1,6 @@
 """Annotators behind one asynchronous interface (``Annotator``), and the scripted ones."""
 
-from trainer.annotators.base import LABELS, Annotator, InstantAnnotator, Query
+from trainer.annotators.base import LABELS, Annotator, InstantAnnotator, Query, collect_answers
 from trainer.annotators.simulated import (
     THRESHOLDS,
     NoisyAnnotator,
@@ -33,6 +33,7 @@ __all__ = [
     "OverconfidentAnnotator",
     "Query",
     "SimulatedAnnotator",
+    "collect_answers",
     "make_annotator",
     "parse_threshold",
 ]

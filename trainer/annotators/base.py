@@ -7,6 +7,7 @@ y = 0.5 says "can't decide". A human's answers arrive through the database by th
 
 from __future__ import annotations
 
+import time
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -38,6 +39,17 @@ class Annotator(Protocol):
 
     def collect(self) -> dict[int, float]:
         """Labels that arrived since the last call, by query id; may be empty while answers are pending."""
+
+
+def collect_answers(annotator: Annotator, queries: Sequence[Query], poll_interval: float) -> dict[int, float]:
+    """Every query's label by query id: hand them over, then poll until all are in (a person takes a while)."""
+    annotator.request(queries)
+    answers: dict[int, float] = {}
+    while len(answers) < len(queries):
+        answers.update(annotator.collect())
+        if len(answers) < len(queries):
+            time.sleep(poll_interval)
+    return answers
 
 
 class InstantAnnotator(ABC):

@@ -186,6 +186,20 @@ def variant(config: dict) -> dict[str, object]:
     return {k: getattr(cfg, k) for k in VARIANT_FIELDS if uses(method, k) and getattr(cfg, k) != defaults[k]}
 
 
+def checked_config(out: Path, cfg: ExperimentConfig) -> dict:
+    """``cfg`` as stored in ``out/config.json``; a ValueError if ``out`` holds a run of another configuration
+    (fields a resumed run may change, ``RESUMABLE``, aside)."""
+    mine = cfg.to_dict()
+    path = out / "config.json"
+    if path.exists():
+        theirs = ExperimentConfig.from_stored(json.loads(path.read_text())).to_dict()
+        diff = [k for k in mine if k not in ExperimentConfig.RESUMABLE and theirs.get(k) != mine[k]]
+        if diff:
+            detail = ", ".join(f"{k}: {theirs.get(k)!r} there, {mine[k]!r} here" for k in diff)
+            raise ValueError(f"{out} holds a different run ({detail}); use another --out")
+    return mine
+
+
 def json_safe(value):
     """``value`` with every NaN or infinity replaced by None: "not measured" in strict JSON, which browsers and
     PostgreSQL's JSON columns require (Python's json writes a bare NaN that neither accepts)."""

@@ -20,24 +20,30 @@ from __future__ import annotations
 import json
 import math
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 
-from trainer.annotators import Annotator, Query, make_annotator
+from trainer.annotators import Annotator, Query, collect_answers, make_annotator
 from trainer.features.extractor import d_pref
 from trainer.features.tasks import Task, get_task, named
-from trainer.loop.config import ExperimentConfig, append_jsonl, json_safe, query_row, read_jsonl, run_summary
-from trainer.loop.diversity import DiscriminatorDiversity, DistanceDiversity, DiversityTerm, NoDiversity
-from trainer.loop.learners import LEARNERS, LearnerContext, PolicyLearner
+from trainer.loop.config import (
+    ExperimentConfig,
+    append_jsonl,
+    checked_config,
+    json_safe,
+    query_row,
+    read_jsonl,
+    run_summary,
+)
 from trainer.loop.methods import Method, get_method
+from trainer.loop.parts import build_parts
 from trainer.loop.progress import Phase, ProgressFn
-from trainer.loop.queries import PolicyToPolicy, QueryMaker, WithinPolicy
 from trainer.preference.archive import ArchiveEntry, PolicyArchive, write_json_atomic
 from trainer.preference.discriminator import Discriminator
-from trainer.preference.reward_model import PreferencePairs, PreferenceRewardConfig, PreferenceRewardModel
+from trainer.preference.reward_model import PreferenceRewardModel
 from trainer.preference.rewards import CombinedReward
-from trainer.preference.sampler import QuerySampler
 from trainer.rl.config import LagrangianPPOConfig, get_preset
 from trainer.rl.evaluate import Rollout, generate_trajectories
 from trainer.rl.policy import Policy
@@ -56,10 +62,11 @@ class Experiment:
     ) -> None:
         """``read_only`` opens a stored run to look at it (``reward_model`` for a report) and writes nothing."""
         self.cfg = cfg.validated()
+        self._seed = partial(run_seed, self.cfg.seed)
         self.out = Path(out)
         if not read_only:
             self.out.mkdir(parents=True, exist_ok=True)
-            self._check_config()
+            write_json_atomic(self.out / "config.json", checked_config(self.out, self.cfg))
         self.task: Task = get_task(self.cfg.task)
         self.method: Method = get_method(self.cfg.method)
         self.ppo: LagrangianPPOConfig = get_preset(
@@ -71,7 +78,9 @@ class Experiment:
         """None for a human experiment until the platform's worker gives it its database annotator."""
         self.progress = progress or (lambda _event: None)
         self.archive = PolicyArchive(self.out / "policies")
-        self.learner, self.query_maker, self.diversity = self._parts()
+        parts = build_parts(self.method, self.cfg, self.ppo, self.task, self.archive, self._seed)
+        self.learner, self.query_maker = parts.learner, parts.query_maker
+        self.diversity, self.update = parts.diversity, parts.update
         self.iterations = read_jsonl(self.out / "iterations.jsonl")
         done = self.iterations[-1]["iteration"] if self.iterations else 0
         self.queries = [q for q in read_jsonl(self.out / "queries.jsonl") if q["iteration"] <= done]
@@ -81,47 +90,8 @@ class Experiment:
                 path = self.out / name
                 path.write_text("".join(json.dumps(r) + "\n" for r in rows))
             self.archive.remove_after(done)
-        self._models: tuple[int, PreferenceRewardModel, Discriminator, dict] | None = None
-
-    def _parts(self) -> tuple[PolicyLearner, QueryMaker, DiversityTerm]:
-        """The method's learner, query maker and diversity term, built from their names."""
-        c, m = self.cfg, self.method
-        context = LearnerContext(
-            self.ppo, self.task, self._seed, self.archive.root, c.init_spread, c.reward_scale, c.preset
-        )
-        learner = LEARNERS[m.learner](context)
-        if m.queries == "policy-to-policy":
-            sampler = QuerySampler(c.alpha)
-            queries = PolicyToPolicy(sampler, self.ppo, self.task, self._seed, c.seed_policies, c.seed_design)
-        else:
-            queries = WithinPolicy(self.ppo, self._seed)
-        diversity: DiversityTerm = NoDiversity()
-        if m.diversity == "discriminator":
-            diversity = DiscriminatorDiversity(self.task, c.rd_partners, c.rd_every, c.deadlock_breaker, self._seed)
-        elif m.diversity == "distance":
-            diversity = DistanceDiversity(self.task)
-        return learner, queries, diversity
 
     # -- bookkeeping -------------------------------------------------------------------------------------------
-    def _check_config(self) -> None:
-        path = self.out / "config.json"
-        mine = self.cfg.to_dict()
-        if path.exists():
-            theirs = ExperimentConfig.from_stored(json.loads(path.read_text())).to_dict()
-            diff = [k for k in mine if k not in ExperimentConfig.RESUMABLE and theirs.get(k) != mine[k]]
-            if diff:
-                detail = ", ".join(f"{k}: {theirs.get(k)!r} there, {mine[k]!r} here" for k in diff)
-                raise ValueError(f"{self.out} holds a different run ({detail}); use another --out")
-        write_json_atomic(path, mine)
-
-    def _seed(self, *keys: object) -> int:
-        # Python's str hash is salted per process; words from the bytes keep seeds the same after a restart.
-        words = [self.cfg.seed] + [
-            int.from_bytes(k.encode()[:8].ljust(8, b"\0"), "little") % 2**31 if isinstance(k, str) else int(k)
-            for k in keys
-        ]
-        return int(np.random.SeedSequence(words).generate_state(1)[0] % 2**31)
-
     @property
     def total_queries(self) -> int:
         return len(self.queries)
@@ -207,58 +177,13 @@ class Experiment:
         return on_step
 
     # -- the reward models ---------------------------------------------------------------------------------------
-    def _labelled_pairs(self, upto: int) -> PreferencePairs:
-        rows = [q for q in self.queries if q["iteration"] <= upto]
-        if not rows:
-            empty = np.zeros((0, self.ppo.episode_length, 6))
-            return PreferencePairs(empty, empty, np.zeros(0))
-        fx = np.stack([self.archive.features(q["policy_x"])[q["episode_x"]] for q in rows])
-        fi = np.stack([self.archive.features(q["policy_i"])[q["episode_i"]] for q in rows])
-        return PreferencePairs(fx, fi, np.array([q["y"] for q in rows], dtype=np.float64))
-
-    def _unlabelled_pairs(self, upto: int) -> PreferencePairs:
-        """SURF's unlabelled pool: 10 x N random episode pairs from each iteration's policy."""
-        fx, fi = [], []
-        for it in range(1, upto + 1):
-            bank = self.archive.features(f"it-{it:04d}")
-            rng = np.random.default_rng(self._seed("unlabelled", it))
-            a = rng.integers(len(bank), size=10 * self.cfg.queries_per_iteration)
-            b = (a + rng.integers(1, len(bank), size=len(a))) % len(bank)
-            fx.append(bank[a])
-            fi.append(bank[b])
-        return PreferencePairs(np.concatenate(fx), np.concatenate(fi), np.full(sum(len(f) for f in fx), np.nan))
-
     def reward_model(self, upto: int) -> tuple[PreferenceRewardModel, dict]:
-        """R_H fitted on the labels of iterations 0..upto (0: between seeds), and its fit statistics.
-
-        The same initial weights at every update: before any label R_H stays one fixed random function,
-        rather than a new one each iteration that a continued policy (baseline) would chase.
-        """
-        return self._fit_reward_model(self._labelled_pairs(upto), upto)
-
-    def _fit_reward_model(self, pairs: PreferencePairs, upto: int) -> tuple[PreferenceRewardModel, dict]:
-        reward_model = PreferenceRewardModel(
-            self.task, self._seed("reward-model"), PreferenceRewardConfig(ties=self.cfg.ties)
-        )
-        if not len(pairs.y):
-            return reward_model, {}
-        unlabelled = self._unlabelled_pairs(upto) if self.method.pseudo_labels else None
-        return reward_model, reward_model.fit(pairs, unlabelled, crop=self.method.crop)
+        """R_H fitted on the labels of iterations 0..upto (0: between seeds), and its fit statistics."""
+        return self.update.reward_model(self.update.labelled_pairs(self.queries, upto), upto)
 
     def reward_models(self, upto: int) -> tuple[PreferenceRewardModel, Discriminator, dict]:
         """R_H and D fitted on the labels of iterations 0..upto, from the run's initial weights."""
-        if self._models is not None and self._models[0] == upto:
-            return self._models[1:]
-        pairs = self._labelled_pairs(upto)
-        reward_model, fit = self._fit_reward_model(pairs, upto)
-        discriminator = Discriminator(self.task, self._seed("discriminator"))
-        stats: dict = {"reward_model": fit} if fit else {}
-        # Every policy-to-policy method samples partners with D; only DAPPER also rewards with it (w/o R_D and
-        # Ours-DM remove R_D from the reward, not D from the query sampling).
-        if fit and self.query_maker.needs_discriminator:
-            stats["discriminator"] = discriminator.fit(pairs.features_x, pairs.features_i, pairs.y)
-        self._models = (upto, reward_model, discriminator, stats)
-        return reward_model, discriminator, stats
+        return self.update.models(self.queries, upto)
 
     def policy_reward(
         self, i: int, reward_model: PreferenceRewardModel, discriminator: Discriminator
@@ -278,12 +203,7 @@ class Experiment:
 
     def _answer(self, queries: list[Query]) -> list[dict]:
         """The ``queries.jsonl`` rows of the queries, once the annotator has labelled them all."""
-        self.annotator.request(queries)
-        answers: dict[int, float] = {}
-        while len(answers) < len(queries):
-            answers.update(self.annotator.collect())
-            if len(answers) < len(queries):
-                time.sleep(self.cfg.poll_interval)
+        answers = collect_answers(self.annotator, queries, self.cfg.poll_interval)
         return [query_row(q, answers[q.query_id], self.task) for q in queries]
 
     def _log_iteration(
@@ -298,16 +218,14 @@ class Experiment:
     ) -> dict:
         """Write the iteration's queries, its line and the summary, in that order (a line means it is done)."""
         error = float(d_pref(f_pi, self.task))
-        labels = [r["y"] for r in rows]
-        all_labels = [q["y"] for q in self.queries]
         previous_min = min((it["d_pref"] for it in self.iterations), default=math.inf)
         line = {
             "iteration": i,
             "policy_id": f"it-{i:04d}",
             "queries_before": self.total_queries - len(rows),
             "queries": self.total_queries,
-            "discriminable_rate": float(np.mean([y != 0.5 for y in labels])) if labels else None,
-            "discriminable_rate_cumulative": float(np.mean([y != 0.5 for y in all_labels])) if all_labels else None,
+            "discriminable_rate": _decided_share(rows),
+            "discriminable_rate_cumulative": _decided_share(self.queries),
             "d_pref": error,
             "min_d_pref": min(previous_min, error),
             "features": named(f_pi),
@@ -322,12 +240,26 @@ class Experiment:
         append_jsonl(self.out / "queries.jsonl", rows)
         append_jsonl(self.out / "iterations.jsonl", [line])
         self.iterations.append(line)
-        write_json_atomic(
-            self.out / "summary.json", run_summary(self.cfg, self.iterations, self.queries, line["wall_s"])
-        )
+        summary = run_summary(self.cfg, self.iterations, self.queries, line["wall_s"])
+        write_json_atomic(self.out / "summary.json", summary)
         event = {"phase": Phase.ITERATION_DONE, "iteration": i, "queries": self.total_queries, "d_pref": error}
         self.progress({**event, "discriminable_rate": line["discriminable_rate"]})
         return line
+
+
+def run_seed(seed: int, *keys: object) -> int:
+    """The run's seed for one use (``run_seed(seed, "train", i)``): every draw has its own, so a resumed run
+    repeats the draws of the one that stopped. Python's str hash is salted per process; words from the bytes
+    keep seeds the same after a restart."""
+    words = [seed] + [
+        int.from_bytes(k.encode()[:8].ljust(8, b"\0"), "little") % 2**31 if isinstance(k, str) else int(k) for k in keys
+    ]
+    return int(np.random.SeedSequence(words).generate_state(1)[0] % 2**31)
+
+
+def _decided_share(rows: list[dict]) -> float | None:
+    """The share of labels that decided (y != 0.5), the paper's discrimination rate; None without labels."""
+    return float(np.mean([r["y"] != 0.5 for r in rows])) if rows else None
 
 
 def run_experiment(cfg: ExperimentConfig, out: Path | str, progress: ProgressFn | None = None) -> dict:

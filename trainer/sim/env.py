@@ -17,18 +17,16 @@ planted.
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
-import mujoco
 import numpy as np
-from mujoco import rollout
 
 from trainer.features.extractor import FeatureExtractor
 from trainer.features.tasks import normalise
 from trainer.sim.gait import GAIT_EXPLORATION, N_GAIT_ACTIONS, GaitController, GaitControllerConfig
-from trainer.sim.kinematics import GEOMETRY, leg_ik, quat_to_mat, rot_z, rotate, rotate_back, yaw_pitch_roll
+from trainer.sim.kinematics import facing_forward, quat_to_mat, rot_z, rotate_back, stand_pose, yaw_pitch_roll
+from trainer.sim.physics import BatchedPhysics
 
 MODEL_PATH = Path(__file__).parent / "assets" / "quadruped.xml"
 ACTION_SPACES = ("gait", "joint")
@@ -93,21 +91,10 @@ class QuadrupedEnv:
         self.init_speed = init_speed
         self.init_height = init_height
         self.contact_threshold = contact_threshold
-        self.model = mujoco.MjModel.from_xml_path(str(model_path))
-        self.dt = float(self.model.opt.timestep) * decimation
-        self.nthread = nthread if nthread is not None else min(os.cpu_count() or 1, 8)
-        self._pool = rollout.Rollout(nthread=self.nthread)
-        self._datas = [mujoco.MjData(self.model) for _ in range(max(1, self.nthread))]
-        self._models = [self.model] * num_envs
-        spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-        self.nstate = mujoco.mj_stateSize(self.model, spec)
-        nq, nv = self.model.nq, self.model.nv
-        self._qpos = slice(1, 1 + nq)
-        self._qvel = slice(1 + nq, 1 + nq + nv)
-        self.state = np.zeros((num_envs, self.nstate))
-        self._out_state = np.zeros((num_envs, decimation, self.nstate))
-        self._out_sensor = np.zeros((num_envs, decimation, self.model.nsensordata))
-        self._ctrl = np.zeros((num_envs, decimation, self.model.nu))
+        self.physics = BatchedPhysics(model_path, num_envs, decimation, nthread)
+        self.model, self.dt, self.nthread = self.physics.model, self.physics.dt, self.physics.nthread
+        self.state = self.physics.state
+        self._qpos, self._qvel = self.physics.qpos, self.physics.qvel
 
         gait_config = GaitControllerConfig(
             dt=self.dt,
@@ -121,7 +108,7 @@ class QuadrupedEnv:
         self.num_actions = N_GAIT_ACTIONS if action_space == "gait" else self.model.nu
         self.exploration = GAIT_EXPLORATION if action_space == "gait" else np.ones(self.num_actions)
         """Relative initial exploration noise of each action dimension (the largest is 1)."""
-        self.q_default = self.stand_pose(0.50)
+        self.q_default = stand_pose(0.50)
         self.last_action = np.zeros((num_envs, self.num_actions))
         self.episode_step = np.zeros(num_envs, dtype=np.int64)
         self.last_qpos = np.zeros((num_envs, self.model.nq))
@@ -129,20 +116,11 @@ class QuadrupedEnv:
         self.rng = np.random.default_rng(seed)
         self._starts: tuple[np.ndarray, dict[str, np.ndarray]] | None = None
         if action_space == "gait" and warmup_steps > 0:
-            self._starts = self._walking_starts(warmup_steps)
+            self._starts = walking_starts(self, warmup_steps)
         self.reset()
         self.num_obs = self._observe().shape[1]
 
     # ------------------------------------------------------------------ resets
-    @staticmethod
-    def stand_pose(height: float | np.ndarray) -> np.ndarray:
-        """Joint angles (..., 12) with every foot on the ground under its HFE joint at a trunk height [m]."""
-        h = np.asarray(height, dtype=float)[..., None]
-        foot = np.zeros((*h.shape[:-1], 4, 3))
-        foot[..., 1] = GEOMETRY.side * GEOMETRY.hfe_lateral
-        foot[..., 2] = -(h + GEOMETRY.haa[:, 2] - GEOMETRY.foot_radius)
-        return leg_ik(foot).reshape(*h.shape[:-1], 12)
-
     def reset(self, seed: int | None = None, start_rows: np.ndarray | None = None) -> np.ndarray:
         """Start a new episode in every environment; returns the policy observations.
 
@@ -169,28 +147,6 @@ class QuadrupedEnv:
         """
         self.episode_step[:] = self.rng.integers(0, self.episode_length, size=self.num_envs)
 
-    def _walking_starts(self, steps: int) -> tuple[np.ndarray, dict[str, np.ndarray]] | None:
-        """States of robots that walked ``steps`` steps from a planted start without falling, and their clocks."""
-        everyone = np.arange(self.num_envs)
-        self._planted_reset(everyone)
-        action = np.zeros((self.num_envs, self.num_actions))
-        action[:, :3] = self.rng.uniform(-WARMUP_SPREAD, WARMUP_SPREAD, size=(self.num_envs, 3))
-        up = np.ones(self.num_envs, dtype=bool)
-        for _ in range(steps):
-            self.physics_step(self._joint_targets(action))
-            qpos = self.state[:, self._qpos]
-            up &= np.isfinite(self.state).all(axis=1) & (qpos[:, 2] > 0.2) & (quat_to_mat(qpos[:, 3:7])[:, 2, 2] > 0.7)
-        # Keep only robots that are walking well at the end, not ones about to fall: level within 15 deg, at
-        # 0.6-1.4 m/s and turning slower than 30 deg/s.
-        qpos, qvel = self.state[:, self._qpos], self.state[:, self._qvel]
-        rot = quat_to_mat(qpos[:, 3:7])
-        v_forward = rotate_back(rot, qvel[:, 0:3])[:, 0]
-        up &= (rot[:, 2, 2] > np.cos(np.deg2rad(15.0))) & (np.abs(v_forward - 1.0) < 0.4) & (np.abs(qvel[:, 5]) < 0.5)
-        keep = np.flatnonzero(up)
-        if len(keep) == 0:
-            return None
-        return self.state[keep].copy(), self.controller.snapshot(keep)
-
     def _reset_idx(self, idx: np.ndarray, rows: np.ndarray | None = None) -> None:
         if len(idx) == 0:
             return
@@ -201,15 +157,7 @@ class QuadrupedEnv:
             if rows is None:
                 rows = self.rng.integers(len(states), size=len(idx))
             s = states[rows].copy()
-            qpos, qvel = s[:, self._qpos], s[:, self._qvel]
-            yaw, _, _ = yaw_pitch_roll(quat_to_mat(qpos[:, 3:7]))
-            half = -yaw / 2  # turn to heading 0: q <- q_z(-yaw) * q, and the world-frame velocity with it
-            w, x, y, z = qpos[:, 3], qpos[:, 4], qpos[:, 5], qpos[:, 6]
-            c, sn = np.cos(half), np.sin(half)
-            qpos[:, 3:7] = np.column_stack([c * w - sn * z, c * x - sn * y, c * y + sn * x, c * z + sn * w])
-            qvel[:, 0:3] = rotate(rot_z(-yaw), qvel[:, 0:3])
-            qpos[:, 0:2] = 0.0
-            s[:, self._qpos], s[:, self._qvel] = qpos, qvel
+            s[:, self._qpos], s[:, self._qvel] = facing_forward(s[:, self._qpos], s[:, self._qvel])
             self.state[idx] = s
             self.controller.restore(idx, {k: v[rows] for k, v in clocks.items()})
         self.extractor.reset(idx, contact=np.ones((len(idx), 4), dtype=bool))
@@ -220,11 +168,11 @@ class QuadrupedEnv:
         n = len(idx)
         height = self.rng.uniform(*self.init_height, size=n)
         speed = self.rng.uniform(*self.init_speed, size=n)
-        s = np.zeros((n, self.nstate))
+        s = np.zeros((n, self.physics.nstate))
         qpos = np.zeros((n, self.model.nq))
         qpos[:, 2] = height
         qpos[:, 3] = 1.0
-        qpos[:, 7:] = self.stand_pose(height)
+        qpos[:, 7:] = stand_pose(height)
         qvel = np.zeros((n, self.model.nv))
         qvel[:, 0] = speed
         s[:, self._qpos] = qpos
@@ -241,18 +189,7 @@ class QuadrupedEnv:
 
     def physics_step(self, ctrl: np.ndarray) -> None:
         """Advance every environment by one policy period holding joint targets ``ctrl`` (N, 12)."""
-        self._ctrl[:] = ctrl[:, None, :]
-        self._pool.rollout(
-            self._models,
-            self._datas,
-            self.state,
-            self._ctrl,
-            nstep=self.decimation,
-            state=self._out_state,
-            sensordata=self._out_sensor,
-            skip_checks=True,
-        )
-        self.state[:] = self._out_state[:, -1]
+        self.physics.step(ctrl)
 
     def step(self, action: np.ndarray) -> StepBatch:
         """Apply a batch of actions (N, num_actions) for one 50 Hz step; finished episodes restart."""
@@ -268,7 +205,7 @@ class QuadrupedEnv:
         height = np.where(finite, qpos[:, 2], 0.0)
         v_head = rotate_back(rot_z(yaw), np.where(finite[:, None], qvel[:, 0:3], 0.0))
 
-        touch = self._out_sensor.max(axis=1)
+        touch = self.physics.sensordata.max(axis=1)
         foot_contact = self.substep_contacts.any(axis=1)
         body_touch = touch[:, 4:] > 1.0
         step_time = self.episode_step * self.dt
@@ -298,31 +235,14 @@ class QuadrupedEnv:
 
     # ------------------------------------------------------------------ observations
     def _observe(self) -> np.ndarray:
-        """legged_gym-style proprioception, plus the gait clock when the policy drives the gait controller."""
         qpos, qvel = self.state[:, self._qpos], self.state[:, self._qvel]
-        rot = quat_to_mat(qpos[:, 3:7])
-        yaw, _, _ = yaw_pitch_roll(rot)
-        lin_vel_body = rotate_back(rot, qvel[:, 0:3])
-        command = np.column_stack([np.full(self.num_envs, 1.0), np.zeros(self.num_envs), -yaw])
-        parts = [
-            2.0 * lin_vel_body,
-            0.25 * qvel[:, 3:6],
-            -rot[:, 2, :],
-            command * np.array([2.0, 2.0, 0.25]),
-            qpos[:, 7:] - self.q_default,
-            0.05 * qvel[:, 6:],
-            self.last_action,
-        ]
-        if self.action_space == "gait":
-            angle = 2 * np.pi * self.controller.phase
-            parts += [np.sin(angle), np.cos(angle)]
-        obs = np.concatenate(parts, axis=1)
-        return np.nan_to_num(np.clip(obs, -100.0, 100.0), nan=0.0)
+        clock = self.controller.phase if self.action_space == "gait" else None
+        return proprioception(qpos, qvel, self.q_default, self.last_action, clock)
 
     @property
     def substep_contacts(self) -> np.ndarray:
         """Foot contacts LF, RF, LH, RH at each physics step of the last policy step (N, decimation, 4)."""
-        return self._out_sensor[:, :, 0:4] > self.contact_threshold
+        return self.physics.sensordata[:, :, 0:4] > self.contact_threshold
 
     def privileged(self, features: np.ndarray) -> np.ndarray:
         valid = ~np.isnan(features)
@@ -331,10 +251,57 @@ class QuadrupedEnv:
         return np.concatenate([height, norm, valid.astype(float)], axis=1)
 
     def close(self) -> None:
-        self._pool.close()
+        self.physics.close()
 
     def __enter__(self) -> QuadrupedEnv:
         return self
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def walking_starts(env: QuadrupedEnv, steps: int) -> tuple[np.ndarray, dict[str, np.ndarray]] | None:
+    """States of robots that walked ``steps`` steps from a planted start without falling, and their clocks (the
+    pool episodes start from); None if no robot kept walking."""
+    everyone = np.arange(env.num_envs)
+    env._planted_reset(everyone)
+    action = np.zeros((env.num_envs, env.num_actions))
+    action[:, :3] = env.rng.uniform(-WARMUP_SPREAD, WARMUP_SPREAD, size=(env.num_envs, 3))
+    up = np.ones(env.num_envs, dtype=bool)
+    for _ in range(steps):
+        env.physics_step(env._joint_targets(action))
+        qpos = env.state[:, env._qpos]
+        up &= np.isfinite(env.state).all(axis=1) & (qpos[:, 2] > 0.2) & (quat_to_mat(qpos[:, 3:7])[:, 2, 2] > 0.7)
+    # Keep only robots that are walking well at the end, not ones about to fall: level within 15 deg, at
+    # 0.6-1.4 m/s and turning slower than 30 deg/s.
+    qpos, qvel = env.state[:, env._qpos], env.state[:, env._qvel]
+    rot = quat_to_mat(qpos[:, 3:7])
+    v_forward = rotate_back(rot, qvel[:, 0:3])[:, 0]
+    up &= (rot[:, 2, 2] > np.cos(np.deg2rad(15.0))) & (np.abs(v_forward - 1.0) < 0.4) & (np.abs(qvel[:, 5]) < 0.5)
+    keep = np.flatnonzero(up)
+    if len(keep) == 0:
+        return None
+    return env.state[keep].copy(), env.controller.snapshot(keep)
+
+
+def proprioception(
+    qpos: np.ndarray, qvel: np.ndarray, q_default: np.ndarray, last_action: np.ndarray, clock: np.ndarray | None
+) -> np.ndarray:
+    """legged_gym-style policy observations, plus the gait clock (sin, cos per leg) when the policy drives the
+    gait controller; clipped and NaN-free, so that a diverged robot cannot poison the policy's normaliser."""
+    n = len(qpos)
+    rot = quat_to_mat(qpos[:, 3:7])
+    yaw, _, _ = yaw_pitch_roll(rot)
+    command = np.column_stack([np.full(n, 1.0), np.zeros(n), -yaw])
+    parts = [
+        2.0 * rotate_back(rot, qvel[:, 0:3]),
+        0.25 * qvel[:, 3:6],
+        -rot[:, 2, :],
+        command * np.array([2.0, 2.0, 0.25]),
+        qpos[:, 7:] - q_default,
+        0.05 * qvel[:, 6:],
+        last_action,
+    ]
+    if clock is not None:
+        parts += [np.sin(2 * np.pi * clock), np.cos(2 * np.pi * clock)]
+    return np.nan_to_num(np.clip(np.concatenate(parts, axis=1), -100.0, 100.0), nan=0.0)

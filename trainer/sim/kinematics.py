@@ -133,3 +133,25 @@ def rotate_back(rot: np.ndarray, v: np.ndarray) -> np.ndarray:
     if v.ndim == 2:
         return np.matmul(v[:, None, :], rot)[:, 0, :]
     return np.matmul(v, rot)
+
+
+def stand_pose(height: float | np.ndarray) -> np.ndarray:
+    """Joint angles (..., 12) with every foot on the ground under its HFE joint at a trunk height [m]."""
+    h = np.asarray(height, dtype=float)[..., None]
+    foot = np.zeros((*h.shape[:-1], 4, 3))
+    foot[..., 1] = GEOMETRY.side * GEOMETRY.hfe_lateral
+    foot[..., 2] = -(h + GEOMETRY.haa[:, 2] - GEOMETRY.foot_radius)
+    return leg_ik(foot).reshape(*h.shape[:-1], 12)
+
+
+def facing_forward(qpos: np.ndarray, qvel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Free-floating states (N, nq), (N, nv) turned to heading 0 at the origin, velocities turned with them, so
+    that every episode starts facing the commanded direction: q <- q_z(-yaw) * q."""
+    qpos, qvel = qpos.copy(), qvel.copy()
+    yaw, _, _ = yaw_pitch_roll(quat_to_mat(qpos[:, 3:7]))
+    w, x, y, z = qpos[:, 3], qpos[:, 4], qpos[:, 5], qpos[:, 6]
+    c, sn = np.cos(-yaw / 2), np.sin(-yaw / 2)
+    qpos[:, 3:7] = np.column_stack([c * w - sn * z, c * x - sn * y, c * y + sn * x, c * z + sn * w])
+    qvel[:, 0:3] = rotate(rot_z(-yaw), qvel[:, 0:3])
+    qpos[:, 0:2] = 0.0
+    return qpos, qvel

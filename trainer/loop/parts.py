@@ -1,0 +1,53 @@
+"""A method's parts, built from the names its ``Method`` lists and the run's configuration."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from trainer.features.tasks import Task
+from trainer.loop.config import ExperimentConfig
+from trainer.loop.diversity import DiscriminatorDiversity, DistanceDiversity, DiversityTerm, NoDiversity
+from trainer.loop.learners import LEARNERS, LearnerContext, PolicyLearner, SeedFn
+from trainer.loop.methods import Method
+from trainer.loop.queries import PolicyToPolicy, QueryMaker, WithinPolicy
+from trainer.loop.reward_update import RewardUpdate
+from trainer.preference.archive import PolicyArchive
+from trainer.preference.sampler import QuerySampler
+from trainer.rl.config import LagrangianPPOConfig
+
+
+@dataclass(frozen=True)
+class MethodParts:
+    learner: PolicyLearner
+    query_maker: QueryMaker
+    diversity: DiversityTerm
+    update: RewardUpdate
+
+
+def build_parts(
+    method: Method, cfg: ExperimentConfig, ppo: LagrangianPPOConfig, task: Task, archive: PolicyArchive, seed: SeedFn
+) -> MethodParts:
+    context = LearnerContext(ppo, task, seed, archive.root, cfg.init_spread, cfg.reward_scale, cfg.preset)
+    learner = LEARNERS[method.learner](context)
+    if method.queries == "policy-to-policy":
+        query_maker: QueryMaker = PolicyToPolicy(
+            QuerySampler(cfg.alpha), ppo, task, seed, cfg.seed_policies, cfg.seed_design
+        )
+    else:
+        query_maker = WithinPolicy(ppo, seed)
+    diversity: DiversityTerm = NoDiversity()
+    if method.diversity == "discriminator":
+        diversity = DiscriminatorDiversity(task, cfg.rd_partners, cfg.rd_every, cfg.deadlock_breaker, seed)
+    elif method.diversity == "distance":
+        diversity = DistanceDiversity(task)
+    update = RewardUpdate(
+        task,
+        method,
+        archive,
+        seed,
+        cfg.ties,
+        query_maker.needs_discriminator,
+        ppo.episode_length,
+        cfg.queries_per_iteration,
+    )
+    return MethodParts(learner, query_maker, diversity, update)
