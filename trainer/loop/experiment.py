@@ -6,13 +6,11 @@ queries and its line are written only once its labels are in, each iteration dra
 (seed, iteration), and R_H and D are refitted from fresh weights on the stored labels, so a run that is
 interrupted anywhere and started again with the same directory continues exactly as if it had not stopped.
 
-Iteration 1 needs partners: the archive is seeded with ``seed_policies`` fixed gait commands spread over the
-controller's range on the task's features (by default its corners, then a Latin hypercube; ``seed_commands``
-and ``seed_design``; no training, only their rollouts are stored). Without a seeded archive the simulated annotator
-answered "can't decide" to everything and every run deadlocked (in a feature-space model of the loop); a seeded archive
-also lets iteration 1 ask N distinct pairs. Before iteration 1, ``seed_queries`` pairs of seeds are asked
-(iteration 0 in ``queries.jsonl``, no line in ``iterations.jsonl``), so that the first policy already learns
-from labels.
+A method is the combination of parts that ``trainer.loop.parts`` builds from its ``Method``: a policy learner, a
+query maker and a diversity term. Policy-to-policy methods seed the archive with fixed gait commands before
+iteration 1 (iteration 1 needs partners, and without them every run deadlocked on "can't decide":
+docs/benchmarks.md) and ask ``seed_queries`` pairs of seeds first (iteration 0 in ``queries.jsonl``), so that the
+first policy already learns from labels.
 """
 
 from __future__ import annotations
