@@ -16,7 +16,7 @@ from trainer.features.tasks import TASKS
 from trainer.loop.config import ExperimentConfig
 from trainer.rl.config import PRESETS
 from trainer.store.db import Database
-from trainer.store.models import Experiment, experiment_row
+from trainer.store.models import ExperimentRow, experiment_row
 from trainer.store.settings import Settings
 
 
@@ -48,7 +48,7 @@ def default_experiment(settings: Settings, args: argparse.Namespace) -> tuple[in
     db = Database(settings.url)
     try:
         with db.session() as s:
-            newest = s.scalar(select(Experiment).order_by(Experiment.id.desc()).limit(1))
+            newest = s.scalar(select(ExperimentRow).order_by(ExperimentRow.id.desc()).limit(1))
             if newest is not None and args.simulated is None:
                 return newest.id, False
             human = args.simulated is None

@@ -10,7 +10,7 @@ from fastapi import Depends, Header, HTTPException, Request
 from sqlalchemy.orm import Session
 
 from trainer.store.db import Database
-from trainer.store.models import Experiment
+from trainer.store.models import ExperimentRow
 from trainer.store.settings import Settings
 
 
@@ -44,8 +44,8 @@ DatabaseDep = Annotated[Database, Depends(get_db)]
 Researcher = Depends(require_token)
 
 
-def get_experiment(session: Session, experiment_id: int) -> Experiment:
-    experiment = session.get(Experiment, experiment_id)
+def get_experiment(session: Session, experiment_id: int) -> ExperimentRow:
+    experiment = session.get(ExperimentRow, experiment_id)
     if experiment is None:
         raise HTTPException(404, f"no experiment {experiment_id}")
     return experiment

@@ -12,10 +12,10 @@ from fastapi.responses import StreamingResponse
 from sqlalchemy.orm import Session
 
 from trainer.store.db import Database
-from trainer.store.models import Experiment
+from trainer.store.models import ExperimentRow
 
 
-def progress_payload(experiment: Experiment) -> dict:
+def progress_payload(experiment: ExperimentRow) -> dict:
     return {
         "id": experiment.id,
         "status": experiment.status,
@@ -28,14 +28,14 @@ def progress_payload(experiment: Experiment) -> dict:
 
 
 def event_stream(
-    request: Request, db: Database, experiment_id: int, payload: Callable[[Session, Experiment], dict]
+    request: Request, db: Database, experiment_id: int, payload: Callable[[Session, ExperimentRow], dict]
 ) -> StreamingResponse:
     """Server-sent events: ``payload`` whenever it changes, checked every second, and a comment every 15 s so
     that proxies keep the connection open."""
 
     def poll() -> str | None:
         with db.session() as s:
-            experiment = s.get(Experiment, experiment_id)
+            experiment = s.get(ExperimentRow, experiment_id)
             return json.dumps(payload(s, experiment)) if experiment is not None else None
 
     async def stream() -> AsyncIterator[str]:

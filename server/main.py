@@ -14,7 +14,11 @@ from labeling_ui import STATIC
 from server.auth import ensure_token
 from server.routers import annotate, experiments, media, pages
 from trainer.store.db import Database
+from trainer.store.errors import Conflict, Forbidden, InvalidInput, NotFound, StoreError
 from trainer.store.settings import Settings
+
+STORE_ERROR_STATUS: dict[type[StoreError], int] = {NotFound: 404, Forbidden: 403, Conflict: 409, InvalidInput: 422}
+"""The HTTP status of each refusal of the store; the one place where the trainer's errors meet HTTP."""
 
 
 def _validation_message(err: RequestValidationError) -> str:
@@ -46,6 +50,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @app.exception_handler(RequestValidationError)
     async def _invalid(_request: Request, err: RequestValidationError) -> JSONResponse:
         return JSONResponse({"detail": _validation_message(err)}, status_code=422)
+
+    @app.exception_handler(StoreError)
+    async def _refused(_request: Request, err: StoreError) -> JSONResponse:
+        status = next(code for kind, code in STORE_ERROR_STATUS.items() if isinstance(err, kind))
+        return JSONResponse({"detail": err.message}, status_code=status)
 
     @app.exception_handler(HTTPException)
     async def _http(_request: Request, err: HTTPException) -> JSONResponse:

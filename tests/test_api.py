@@ -9,7 +9,7 @@ from fastapi.testclient import TestClient
 from server.main import create_app
 from trainer.annotators.base import Query
 from trainer.store.annotator import DatabaseAnnotator
-from trainer.store.models import Iteration
+from trainer.store.models import IterationRow
 from trainer.store.settings import Settings
 
 TOKEN = "test-token"
@@ -149,7 +149,7 @@ def test_policies_iterations_and_media(client, tmp_path):
     assert client.get(f"/api/v1/experiments/{e['id']}/iterations", headers=AUTH).json() == []
     if client.app.state.db.url.startswith("sqlite"):  # older SQLite rows hold NaN: pydantic sends null
         with client.app.state.db.session() as s:
-            s.add(Iteration(experiment_id=e["id"], index=1, metrics={"iteration": 1, "loss": float("nan")}))
+            s.add(IterationRow(experiment_id=e["id"], index=1, metrics={"iteration": 1, "loss": float("nan")}))
         its = client.get(f"/api/v1/experiments/{e['id']}/iterations", headers=AUTH)
         assert its.status_code == 200 and its.json() == [{"iteration": 1, "loss": None}]
     add_queries(client, e["id"], 1)

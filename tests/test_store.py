@@ -11,10 +11,12 @@ import pytest
 from sqlalchemy import func, select
 
 from trainer.annotators.base import Query
-from trainer.store import Database, Experiment, Label, QueryRecord
+from trainer.store import Database, ExperimentRow, LabelRow, QueryRow
 from trainer.store.annotator import DatabaseAnnotator
-from trainer.store.labels import StoreError, lease_next_query, submit_label, undo_label
-from trainer.store.models import canonical_label, utcnow
+from trainer.store.choices import canonical_label
+from trainer.store.errors import Conflict, Forbidden, InvalidInput, NotFound, StoreError
+from trainer.store.labels import lease_next_query, submit_label, undo_label
+from trainer.store.models import utcnow
 
 T = 16
 
@@ -28,7 +30,7 @@ def db(database_url):
 
 def new_experiment(db: Database) -> int:
     with db.session() as s:
-        e = Experiment(
+        e = ExperimentRow(
             task="posture",
             method="dapper",
             annotator="human",
@@ -82,21 +84,20 @@ def test_lease_label_and_errors(db):
         second = lease_next_query(s, exp, "bob", 60).id
         assert second != first
     with db.session() as s:
-        left_is_x = s.get(QueryRecord, first).left_is_x
+        left_is_x = s.get(QueryRow, first).left_is_x
         result = submit_label(s, first, "ann", "left")
         assert result.created and result.label.y == (1.0 if left_is_x else 0.0)
         assert result.label.response_ms is not None and result.label.response_ms >= 0
     with db.session() as s:
         assert not submit_label(s, first, "ann", "left").created  # idempotent repeat
-    for qid, who, choice, status in (
-        (first, "ann", "right", 409),
-        (second, "ann", "left", 409),
-        (999, "ann", "left", 404),
-        (second, "bob", "up", 422),
+    for qid, who, choice, refusal in (
+        (first, "ann", "right", Conflict),
+        (second, "ann", "left", Conflict),
+        (999, "ann", "left", NotFound),
+        (second, "bob", "up", InvalidInput),
     ):
-        with pytest.raises(StoreError) as err, db.session() as s:
+        with pytest.raises(refusal), db.session() as s:
             submit_label(s, qid, who, choice)
-        assert err.value.status == status
 
 
 def test_an_expired_lease_frees_the_query(db):
@@ -142,7 +143,7 @@ def test_concurrent_annotators_never_share_a_query_and_lose_no_label(database_ur
     assert conflicts == []
     assert sorted(answered) == sorted(set(answered)) and len(answered) == 60
     with first.session() as s:
-        assert s.scalar(select(func.count()).select_from(Label)) == 60
+        assert s.scalar(select(func.count()).select_from(LabelRow)) == 60
     first.dispose()
 
 
@@ -160,15 +161,14 @@ def test_collect_waits_for_the_whole_batch_then_closes_it(db):
             assert ann.collect() == {}  # half a batch is not a batch
     with db.session() as s:  # undo while the batch is open, answer again
         undo_label(s, ids[1], "ann")
-        assert s.get(QueryRecord, ids[1]).status == "leased"
+        assert s.get(QueryRow, ids[1]).status == "leased"
     assert ann.collect() == {}
     with db.session() as s:
         submit_label(s, ids[1], "ann", "left")
-        left_is_x = s.get(QueryRecord, ids[1]).left_is_x
+        left_is_x = s.get(QueryRow, ids[1]).left_is_x
     assert ann.collect() == {10: 0.5, 11: 1.0 if left_is_x else 0.0}
-    with pytest.raises(StoreError) as err, db.session() as s:
+    with pytest.raises(Conflict), db.session() as s:
         undo_label(s, ids[1], "ann")
-    assert err.value.status == 409
 
 
 def test_undo_only_ones_own_answer(db):
@@ -177,9 +177,8 @@ def test_undo_only_ones_own_answer(db):
     with db.session() as s:
         qid = lease_next_query(s, exp, "ann", 60).id
         submit_label(s, qid, "ann", "right")
-    with pytest.raises(StoreError) as err, db.session() as s:
+    with pytest.raises(Forbidden), db.session() as s:
         undo_label(s, qid, "bob")
-    assert err.value.status == 403
 
 
 def test_the_loop_runs_on_answers_that_arrive_through_the_database(db, tmp_path):
@@ -231,4 +230,4 @@ def test_the_loop_runs_on_answers_that_arrive_through_the_database(db, tmp_path)
     assert [q["iteration"] for q in run.queries] == [0] * 4 + [1] * 4 + [2] * 4
     assert sorted(q["y"] for q in run.queries) == sorted(answered)
     with db.session() as s:
-        assert s.scalar(select(func.count()).select_from(QueryRecord).where(QueryRecord.closed)) == 12
+        assert s.scalar(select(func.count()).select_from(QueryRow).where(QueryRow.closed)) == 12

@@ -26,8 +26,9 @@ from trainer.rl.evaluate import generate_trajectories
 from trainer.rl.policy import Policy
 from trainer.sim.env import MODEL_PATH, QuadrupedEnv
 from trainer.sim.gait import N_GAIT_ACTIONS
+from trainer.sim.kinematics import stand_pose
 from trainer.store.db import Database
-from trainer.store.models import PolicyRecord, experiment_row
+from trainer.store.models import PolicyRow, experiment_row
 from trainer.store.settings import Settings
 from trainer.viewer import STEP_DT, RobotScene, load_replay, serve
 
@@ -55,7 +56,7 @@ def viewer_data(tmp_path_factory, tiny_cfg):
     reference = Policy.constant(np.zeros(N_GAIT_ACTIONS), {"kind": "reference"})
     reference.save(settings.media / f"experiments/{experiment_id}/ref.pt")
     with db.session() as s:
-        seed = PolicyRecord(
+        seed = PolicyRow(
             experiment_id=experiment_id,
             key="seed-00",
             kind="seed",
@@ -64,7 +65,7 @@ def viewer_data(tmp_path_factory, tiny_cfg):
             features=entry.features,
             d_pref=0.2,
         )
-        ref = PolicyRecord(
+        ref = PolicyRow(
             experiment_id=experiment_id,
             key="reference",
             kind="reference",
@@ -142,7 +143,7 @@ def test_robot_scene_poses_bodies_from_kinematics():
         assert len(robot.geoms) == int((model.geom_bodyid != 0).sum()) == model.ngeom - 1  # all but the floor
         assert len(robot.bodies) == model.nbody - 1
         height = 0.5
-        qpos = np.concatenate([[0.3, -0.2, height], [np.cos(0.2), 0, 0, np.sin(0.2)], QuadrupedEnv.stand_pose(height)])
+        qpos = np.concatenate([[0.3, -0.2, height], [np.cos(0.2), 0, 0, np.sin(0.2)], stand_pose(height)])
         robot.show(qpos)
         np.testing.assert_allclose(robot.frame("trunk").position, qpos[:3])
         np.testing.assert_allclose(robot.frame("trunk").wxyz, qpos[3:7], atol=1e-12)

@@ -12,13 +12,11 @@ import numpy as np
 from tqdm import tqdm
 
 from trainer.features.tasks import FEATURES, get_task
-from trainer.preference.commands import feature_commands
-from trainer.render.video import render_clip
 from trainer.rl.config import LagrangianPPOConfig, get_preset
-from trainer.rl.evaluate import evaluate_policy, generate_trajectories
+from trainer.rl.evaluate import evaluate_policy
 from trainer.rl.policy import Policy
 from trainer.rl.rewards import perfect_reward_kind, target_reward
-from trainer.rl.runner import train_policy
+from trainer.rl.standin import render_episode, train_standin
 from trainer.sim.env import QuadrupedEnv
 from trainer.sim.gait import N_COMMANDS
 
@@ -71,7 +69,6 @@ def bench_train(
     task = get_task(task_name)
     cfg = get_preset(preset, num_iterations=iterations)
     reward = reward or perfect_reward_kind(cfg.learner)
-    reward_fn = target_reward(task, reward)
     raw_rate, physics_rate = raw_rollout_rate(cfg)
     bar = tqdm(total=cfg.num_iterations, desc=f"train {preset}/{task.name}", unit="it", leave=False)
 
@@ -79,7 +76,7 @@ def bench_train(
         bar.update(1)
         bar.set_postfix(reward=f"{stats['reward']:.3f}", falls=f"{stats['fall_rate_per_episode']:.2f}")
 
-    result = train_policy(cfg, reward_fn, seed, progress, searched=feature_commands(task))
+    result = train_standin(cfg, task, seed, progress, reward)
     bar.close()
     evaluation = evaluate_policy(result.policy, cfg, task, seed=seed + 10_000)
     out = {
@@ -107,8 +104,7 @@ def bench_train(
         "versions": {name: version(name) for name in LIBRARIES},
     }
     if video is not None:
-        roll = generate_trajectories(result.policy, cfg, episodes=1, seed=seed + 20_000, episode_length=150)
-        render_clip(roll.qpos[0, : roll.length[0]], video)
+        render_episode(result.policy, cfg, video, seed=seed + 20_000, episode_length=150)
         out["video"] = str(video)
     return out
 

@@ -24,7 +24,7 @@ from sqlalchemy import select
 
 from trainer.sim.env import MODEL_PATH
 from trainer.store.db import Database
-from trainer.store.models import Experiment, PolicyRecord
+from trainer.store.models import ExperimentRow, PolicyRow
 from trainer.store.settings import Settings
 
 STEP_DT = 0.02
@@ -69,22 +69,22 @@ def _sqlite_path(url: str) -> Path | None:
 
 
 def load_replay(settings: Settings, experiment_id: int, policy_id: int, episode: int = 0) -> Replay:
-    """The episode of ``policy_id`` (the ``PolicyRecord.id`` the REST API lists); ValueError for bad ids."""
+    """The episode of ``policy_id`` (the ``PolicyRow.id`` the REST API lists); ValueError for bad ids."""
     path = _sqlite_path(settings.url)
     if path is not None and not path.exists():  # a viewer must not leave an empty database behind
         raise ValueError(f"no database at {path} (set DAPPER_DATA_DIR or DAPPER_DATABASE_URL)")
     db = Database(settings.url)
     try:
         with db.session() as s:
-            exp = s.get(Experiment, experiment_id)
+            exp = s.get(ExperimentRow, experiment_id)
             if exp is None:
                 raise ValueError(f"no experiment {experiment_id} in the database")
-            row = s.get(PolicyRecord, policy_id)
+            row = s.get(PolicyRow, policy_id)
             if row is None or row.experiment_id != experiment_id:
                 known = s.execute(
-                    select(PolicyRecord.id, PolicyRecord.key)
-                    .where(PolicyRecord.experiment_id == experiment_id)
-                    .order_by(PolicyRecord.id)
+                    select(PolicyRow.id, PolicyRow.key)
+                    .where(PolicyRow.experiment_id == experiment_id)
+                    .order_by(PolicyRow.id)
                 ).all()
                 listing = ", ".join(f"{i} ({k})" for i, k in known) or "none yet"
                 raise ValueError(f"experiment {experiment_id} has no policy {policy_id}; its policies: {listing}")

@@ -11,16 +11,16 @@ from sqlalchemy import func, select
 
 from server.deps import DatabaseDep, SessionDep, SettingsDep, get_experiment
 from server.live import event_stream, progress_payload
+from server.routers.media import media_url
 from server.schemas import LabelIn, LabelOut, NextQuery, ReleaseIn
 from trainer.store.labels import (
-    StoreError,
     free_to_lease,
     lease_next_query,
     release_lease,
     submit_label,
     undo_label,
 )
-from trainer.store.models import Clip, Experiment, Label, QueryRecord, utcnow
+from trainer.store.models import ClipRow, ExperimentRow, LabelRow, QueryRow, utcnow
 
 router = APIRouter(prefix="/api/v1", tags=["annotation"])
 
@@ -33,11 +33,11 @@ UNAVAILABLE = {
 }
 
 
-def scripted_text(experiment: Experiment) -> str:
+def scripted_text(experiment: ExperimentRow) -> str:
     return f"this experiment is answered by the scripted {experiment.annotator!r} annotator, not by people"
 
 
-def visible_experiment(session, experiment_id: int, code: str | None) -> Experiment:
+def visible_experiment(session, experiment_id: int, code: str | None) -> ExperimentRow:
     """The experiment, if this annotator may see it: its access code, when it has one, must match."""
     experiment = get_experiment(session, experiment_id)
     if experiment.access_code and code != experiment.access_code:
@@ -45,7 +45,7 @@ def visible_experiment(session, experiment_id: int, code: str | None) -> Experim
     return experiment
 
 
-def open_experiment(session, experiment_id: int, code: str | None) -> Experiment:
+def open_experiment(session, experiment_id: int, code: str | None) -> ExperimentRow:
     experiment = visible_experiment(session, experiment_id, code)
     if experiment.annotator != "human":
         raise HTTPException(409, scripted_text(experiment))
@@ -55,23 +55,23 @@ def open_experiment(session, experiment_id: int, code: str | None) -> Experiment
 
 
 def _clip_url(session, clip_id: int | None) -> str | None:
-    clip = session.get(Clip, clip_id) if clip_id else None
-    return f"/media/{clip.path}" if clip else None
+    clip = session.get(ClipRow, clip_id) if clip_id else None
+    return media_url(clip.path) if clip else None
 
 
 def reference_url(session, experiment_id: int) -> str | None:
-    clip = session.scalar(select(Clip).where(Clip.experiment_id == experiment_id, Clip.kind == "reference"))
-    return f"/media/{clip.path}" if clip else None
+    clip = session.scalar(select(ClipRow).where(ClipRow.experiment_id == experiment_id, ClipRow.kind == "reference"))
+    return media_url(clip.path) if clip else None
 
 
 def answered(session, experiment_id: int, iteration: int | None = None) -> int:
     """Labels of the experiment (of one batch when ``iteration`` is given)."""
     stmt = (
-        select(func.count(Label.id))
-        .join(QueryRecord, QueryRecord.id == Label.query_id)
-        .where(QueryRecord.experiment_id == experiment_id)
+        select(func.count(LabelRow.id))
+        .join(QueryRow, QueryRow.id == LabelRow.query_id)
+        .where(QueryRow.experiment_id == experiment_id)
     )
-    return session.scalar(stmt if iteration is None else stmt.where(QueryRecord.iteration == iteration))
+    return session.scalar(stmt if iteration is None else stmt.where(QueryRow.iteration == iteration))
 
 
 @router.get(
@@ -87,16 +87,13 @@ def next_query(
     code: str | None = None,
 ):
     experiment = open_experiment(session, experiment_id, code)
-    try:
-        query = lease_next_query(session, experiment_id, annotator, settings.lease_seconds)
-    except StoreError as err:
-        raise HTTPException(err.status, err.message) from None
+    query = lease_next_query(session, experiment_id, annotator, settings.lease_seconds)
     if query is None:
         return Response(status_code=204)
-    queries = select(func.count(QueryRecord.id)).where(QueryRecord.experiment_id == experiment_id)
-    in_batch = session.scalar(queries.where(QueryRecord.iteration == query.iteration))
+    queries = select(func.count(QueryRow.id)).where(QueryRow.experiment_id == experiment_id)
+    in_batch = session.scalar(queries.where(QueryRow.iteration == query.iteration))
     # The worker inserts a batch's queries as their clips are rendered: count the batch as planned.
-    earlier = session.scalar(queries.where(QueryRecord.iteration < query.iteration))
+    earlier = session.scalar(queries.where(QueryRow.iteration < query.iteration))
     size = "seed_queries" if query.iteration == 0 else "queries_per_iteration"  # iteration 0: between seeds
     planned = min(experiment.config.get(size, in_batch), experiment.max_queries - earlier)
     x_url, i_url = _clip_url(session, query.clip_x_id), _clip_url(session, query.clip_i_id)
@@ -114,8 +111,8 @@ def next_query(
     )
 
 
-def _query_experiment(session, query_id: int, code: str | None) -> QueryRecord:
-    query = session.get(QueryRecord, query_id)
+def _query_experiment(session, query_id: int, code: str | None) -> QueryRow:
+    query = session.get(QueryRow, query_id)
     if query is None:
         raise HTTPException(404, f"no query {query_id}")
     open_experiment(session, query.experiment_id, code)
@@ -125,10 +122,7 @@ def _query_experiment(session, query_id: int, code: str | None) -> QueryRecord:
 @router.post("/queries/{query_id}/label", response_model=LabelOut, status_code=201)
 def label(query_id: int, body: LabelIn, session: SessionDep, response: Response) -> LabelOut:
     _query_experiment(session, query_id, body.code)
-    try:
-        result = submit_label(session, query_id, body.annotator, body.choice)
-    except StoreError as err:
-        raise HTTPException(err.status, err.message) from None
+    result = submit_label(session, query_id, body.annotator, body.choice)
     if not result.created:
         response.status_code = 200
     lab = result.label
@@ -151,32 +145,26 @@ def undo(
     code: str | None = None,
 ) -> dict:
     _query_experiment(session, query_id, code)
-    try:
-        undo_label(session, query_id, annotator, settings.lease_seconds)
-    except StoreError as err:
-        raise HTTPException(err.status, err.message) from None
+    undo_label(session, query_id, annotator, settings.lease_seconds)
     return {"query_id": query_id, "undone": True}
 
 
 @router.post("/queries/{query_id}/release")
 def release(query_id: int, body: ReleaseIn, session: SessionDep) -> dict:
     """Hand a leased query back now; the label page sends this when its tab is closed or left."""
-    query = session.get(QueryRecord, query_id)
+    query = session.get(QueryRow, query_id)
     if query is None:
         raise HTTPException(404, f"no query {query_id}")
     visible_experiment(session, query.experiment_id, body.code)
-    try:
-        released = release_lease(session, query_id, body.annotator)
-    except StoreError as err:
-        raise HTTPException(err.status, err.message) from None
+    released = release_lease(session, query_id, body.annotator)
     return {"query_id": query_id, "released": released}
 
 
-def annotation_state(session, experiment: Experiment, now: datetime | None = None) -> dict:
+def annotation_state(session, experiment: ExperimentRow, now: datetime | None = None) -> dict:
     """What an annotator's page shows around the clips: the trainer's phase and ETA while nothing is waiting,
     why nothing can be answered, and how many queries are free to take."""
     now = now or utcnow()
-    free = select(func.count(QueryRecord.id)).where(QueryRecord.experiment_id == experiment.id, free_to_lease(now))
+    free = select(func.count(QueryRow.id)).where(QueryRow.experiment_id == experiment.id, free_to_lease(now))
     return {
         **progress_payload(experiment),
         "name": experiment.name,

@@ -12,16 +12,18 @@ from sqlalchemy import case, func, select
 
 from server.deps import DatabaseDep, Researcher, SessionDep, SettingsDep, get_experiment
 from server.live import event_stream, progress_payload
+from server.routers.media import media_url
 from server.schemas import ExperimentAction, ExperimentCreate, ExperimentOut, PolicyOut, QueryOut
 from trainer.loop.config import ExperimentConfig
+from trainer.store.media import MediaLayout
 from trainer.store.models import (
     QUERY_STATUSES,
-    Annotator,
-    Clip,
-    Experiment,
-    Label,
-    PolicyRecord,
-    QueryRecord,
+    AnnotatorRow,
+    ClipRow,
+    ExperimentRow,
+    LabelRow,
+    PolicyRow,
+    QueryRow,
     experiment_row,
 )
 
@@ -35,19 +37,19 @@ TRANSITIONS: dict[str, tuple[tuple[str, ...], str]] = {
 }
 
 
-def metrics(session, experiment: Experiment) -> dict:
+def metrics(session, experiment: ExperimentRow) -> dict:
     count, decided = session.execute(
-        select(func.count(Label.id), func.sum(case((Label.y != 0.5, 1), else_=0)))
-        .join(QueryRecord, QueryRecord.id == Label.query_id)
-        .where(QueryRecord.experiment_id == experiment.id)
+        select(func.count(LabelRow.id), func.sum(case((LabelRow.y != 0.5, 1), else_=0)))
+        .join(QueryRow, QueryRow.id == LabelRow.query_id)
+        .where(QueryRow.experiment_id == experiment.id)
     ).one()
     last = experiment.iterations[-1].metrics if experiment.iterations else {}
     return {
         "labels": count,
         "discriminable_rate": decided / count if count else None,
         "pending": session.scalar(
-            select(func.count(QueryRecord.id)).where(
-                QueryRecord.experiment_id == experiment.id, QueryRecord.status != "labelled"
+            select(func.count(QueryRow.id)).where(
+                QueryRow.experiment_id == experiment.id, QueryRow.status != "labelled"
             )
         ),
         "d_pref": last.get("d_pref"),
@@ -56,7 +58,7 @@ def metrics(session, experiment: Experiment) -> dict:
     }
 
 
-def _out(session, experiment: Experiment) -> ExperimentOut:
+def _out(session, experiment: ExperimentRow) -> ExperimentOut:
     out = ExperimentOut.model_validate(experiment)
     out.metrics = metrics(session, experiment)
     return out
@@ -86,7 +88,7 @@ def create_experiment(body: ExperimentCreate, session: SessionDep) -> Experiment
 
 @router.get("", response_model=list[ExperimentOut])
 def list_experiments(session: SessionDep) -> list[ExperimentOut]:
-    return [_out(session, e) for e in session.scalars(select(Experiment).order_by(Experiment.id))]
+    return [_out(session, e) for e in session.scalars(select(ExperimentRow).order_by(ExperimentRow.id))]
 
 
 @router.get("/{experiment_id}", response_model=ExperimentOut)
@@ -113,9 +115,7 @@ def list_iterations(experiment_id: int, session: SessionDep) -> list[dict]:
 @router.get("/{experiment_id}/policies", response_model=list[PolicyOut])
 def list_policies(experiment_id: int, session: SessionDep) -> list[PolicyOut]:
     get_experiment(session, experiment_id)
-    rows = session.scalars(
-        select(PolicyRecord).where(PolicyRecord.experiment_id == experiment_id).order_by(PolicyRecord.id)
-    )
+    rows = session.scalars(select(PolicyRow).where(PolicyRow.experiment_id == experiment_id).order_by(PolicyRow.id))
     out = []
     for p in rows:
         item = PolicyOut.model_validate(p)
@@ -126,16 +126,16 @@ def list_policies(experiment_id: int, session: SessionDep) -> list[PolicyOut]:
 
 @router.get("/{experiment_id}/policies/{policy_id}/checkpoint")
 def download_checkpoint(experiment_id: int, policy_id: int, session: SessionDep, settings: SettingsDep):
-    policy = session.get(PolicyRecord, policy_id)
+    policy = session.get(PolicyRow, policy_id)
     if policy is None or policy.experiment_id != experiment_id:
         raise HTTPException(404, f"no policy {policy_id} in experiment {experiment_id}")
-    path = settings.media / policy.checkpoint
+    path = MediaLayout(settings.media).path(policy.checkpoint)
     if not path.is_file():
         raise HTTPException(404, f"the checkpoint of policy {policy_id} is not on disk")
     return FileResponse(path, media_type="application/octet-stream", filename=f"{policy.key}.pt")
 
 
-def query_out(q: QueryRecord, keys: dict[int, str], names: dict[int, str], clips: dict[int, str]) -> QueryOut:
+def query_out(q: QueryRow, keys: dict[int, str], names: dict[int, str], clips: dict[int, str]) -> QueryOut:
     label = q.label
     return QueryOut(
         id=q.id,
@@ -151,22 +151,20 @@ def query_out(q: QueryRecord, keys: dict[int, str], names: dict[int, str], clips
         y=label.y if label else None,
         choice=label.choice if label else None,
         annotator=names.get(label.annotator_id) if label else None,
-        clip_x_url=f"/media/{clips[q.clip_x_id]}" if q.clip_x_id in clips else None,
-        clip_i_url=f"/media/{clips[q.clip_i_id]}" if q.clip_i_id in clips else None,
+        clip_x_url=media_url(clips[q.clip_x_id]) if q.clip_x_id in clips else None,
+        clip_i_url=media_url(clips[q.clip_i_id]) if q.clip_i_id in clips else None,
     )
 
 
 def _queries(session, experiment_id: int, status: str | None) -> Iterator[QueryOut]:
     keys = dict(
-        session.execute(
-            select(PolicyRecord.id, PolicyRecord.key).where(PolicyRecord.experiment_id == experiment_id)
-        ).all()
+        session.execute(select(PolicyRow.id, PolicyRow.key).where(PolicyRow.experiment_id == experiment_id)).all()
     )
-    names = dict(session.execute(select(Annotator.id, Annotator.name)).all())
-    clips = dict(session.execute(select(Clip.id, Clip.path).where(Clip.experiment_id == experiment_id)).all())
-    stmt = select(QueryRecord).where(QueryRecord.experiment_id == experiment_id).order_by(QueryRecord.id)
+    names = dict(session.execute(select(AnnotatorRow.id, AnnotatorRow.name)).all())
+    clips = dict(session.execute(select(ClipRow.id, ClipRow.path).where(ClipRow.experiment_id == experiment_id)).all())
+    stmt = select(QueryRow).where(QueryRow.experiment_id == experiment_id).order_by(QueryRow.id)
     if status is not None:
-        stmt = stmt.where(QueryRecord.status == status)
+        stmt = stmt.where(QueryRow.status == status)
     for q in session.scalars(stmt):
         yield query_out(q, keys, names, clips)
 
@@ -214,10 +212,12 @@ def _check_experiment(db, experiment_id: int) -> None:
 
 
 def _set_reference(session, experiment_id: int, path: str, policy_id: int | None) -> dict:
-    for old in session.scalars(select(Clip).where(Clip.experiment_id == experiment_id, Clip.kind == "reference")):
+    for old in session.scalars(
+        select(ClipRow).where(ClipRow.experiment_id == experiment_id, ClipRow.kind == "reference")
+    ):
         session.delete(old)
-    session.add(Clip(experiment_id=experiment_id, policy_id=policy_id, kind="reference", path=path))
-    return {"reference_url": f"/media/{path}"}
+    session.add(ClipRow(experiment_id=experiment_id, policy_id=policy_id, kind="reference", path=path))
+    return {"reference_url": media_url(path)}
 
 
 @router.put(
@@ -234,8 +234,9 @@ async def upload_reference(experiment_id: int, request: Request, db: DatabaseDep
     body = await request.body()
     if not body.startswith(b"\x1a\x45\xdf\xa3") or len(body) > REFERENCE_LIMIT:
         raise HTTPException(422, "the body is not a WebM file (or is larger than 50 MB)")
-    relative = f"experiments/{experiment_id}/reference_upload.webm"
-    target = settings.media / relative
+    files = MediaLayout(settings.media).experiment(experiment_id)
+    target = files.reference_upload
+    relative = files.relative(target)
     target.parent.mkdir(parents=True, exist_ok=True)
     target.write_bytes(body)
 
@@ -250,10 +251,10 @@ async def upload_reference(experiment_id: int, request: Request, db: DatabaseDep
 def pick_reference(experiment_id: int, policy_id: int, session: SessionDep) -> dict:
     """Use an archived policy as the reference: one of its clips that the worker has rendered."""
     get_experiment(session, experiment_id)
-    policy = session.get(PolicyRecord, policy_id)
+    policy = session.get(PolicyRow, policy_id)
     if policy is None or policy.experiment_id != experiment_id:
         raise HTTPException(404, f"no policy {policy_id} in experiment {experiment_id}")
-    clip = session.scalar(select(Clip).where(Clip.policy_id == policy_id, Clip.kind == "candidate").limit(1))
+    clip = session.scalar(select(ClipRow).where(ClipRow.policy_id == policy_id, ClipRow.kind == "candidate").limit(1))
     if clip is None:
         raise HTTPException(409, f"policy {policy.key} has no rendered clip yet; pick one that was in a query")
     return _set_reference(session, experiment_id, clip.path, policy_id)

@@ -17,7 +17,7 @@ from trainer.features.tasks import FEATURES, TASKS
 from trainer.loop.config import ExperimentConfig
 from trainer.loop.methods import METHODS
 from trainer.rl.config import PRESETS
-from trainer.store.models import Experiment
+from trainer.store.models import ExperimentRow
 
 router = APIRouter(include_in_schema=False)
 templates = Jinja2Templates(directory=TEMPLATES)
@@ -39,7 +39,7 @@ def root() -> RedirectResponse:
 
 @router.get("/label/{experiment_id}", response_class=HTMLResponse)
 def label_page(request: Request, experiment_id: int, session: SessionDep) -> HTMLResponse:
-    if session.get(Experiment, experiment_id) is None:
+    if session.get(ExperimentRow, experiment_id) is None:
         return templates.TemplateResponse(
             request,
             "message.html",

@@ -1,19 +1,19 @@
 """The database both the worker and the server use: settings, schema, migrations, leases and labels."""
 
 from trainer.store.db import Database, migrate
-from trainer.store.models import Annotator, Base, Clip, Experiment, Iteration, Label, PolicyRecord, QueryRecord
+from trainer.store.models import AnnotatorRow, Base, ClipRow, ExperimentRow, IterationRow, LabelRow, PolicyRow, QueryRow
 from trainer.store.settings import Settings
 
 __all__ = [
-    "Annotator",
+    "AnnotatorRow",
     "Base",
-    "Clip",
+    "ClipRow",
     "Database",
-    "Experiment",
-    "Iteration",
-    "Label",
-    "PolicyRecord",
-    "QueryRecord",
+    "ExperimentRow",
+    "IterationRow",
+    "LabelRow",
+    "PolicyRow",
+    "QueryRow",
     "Settings",
     "migrate",
 ]

@@ -12,7 +12,8 @@ from trainer.annotators.base import Query
 from trainer.features.extractor import policy_features
 from trainer.features.tasks import named
 from trainer.store.db import Database
-from trainer.store.models import Clip, Label, PolicyRecord, QueryRecord, as_utc, utcnow
+from trainer.store.media import ExperimentMedia
+from trainer.store.models import ClipRow, LabelRow, PolicyRow, QueryRow, as_utc, utcnow
 
 
 class DatabaseAnnotator:
@@ -31,14 +32,15 @@ class DatabaseAnnotator:
         experiment_id: int,
         seed: int,
         undo_grace_s: float = 5.0,
-        checkpoint_dir: str = "",
+        media: ExperimentMedia | None = None,
         render: Callable[[str, int], str] | None = None,
     ) -> None:
-        """``checkpoint_dir``: where the archive's checkpoints are, relative to the media folder. ``render(policy,
-        episode)`` writes that archived episode's clip and returns its media-relative path (None: no clips)."""
+        """``media``: the experiment's files, where the archive's checkpoints are (None: no checkpoints on disk).
+        ``render(policy, episode)`` writes that archived episode's clip and returns its media-relative path (None:
+        no clips)."""
         self.db = db
         self.experiment_id = experiment_id
-        self.checkpoint_dir = checkpoint_dir
+        self.media = media
         self.render = render
         self.rng = np.random.default_rng(seed)
         self.undo_grace_s = undo_grace_s
@@ -46,16 +48,16 @@ class DatabaseAnnotator:
 
     def _policy_id(self, session, key: str, iteration: int) -> int:
         row = session.scalar(
-            select(PolicyRecord).where(PolicyRecord.experiment_id == self.experiment_id, PolicyRecord.key == key)
+            select(PolicyRow).where(PolicyRow.experiment_id == self.experiment_id, PolicyRow.key == key)
         )
         if row is None:
             kind = "seed" if key.startswith("seed-") else "learned"
-            row = PolicyRecord(
+            row = PolicyRow(
                 experiment_id=self.experiment_id,
                 key=key,
                 kind=kind,
                 iteration=iteration,
-                checkpoint=f"{self.checkpoint_dir}/{key}.pt" if self.checkpoint_dir else "",
+                checkpoint=self.media.relative(self.media.checkpoint(key)) if self.media else "",
                 features={},
             )
             session.add(row)
@@ -70,12 +72,12 @@ class DatabaseAnnotator:
         if path is None:
             return None
         clip = session.scalar(
-            select(Clip).where(
-                Clip.experiment_id == self.experiment_id, Clip.policy_id == policy_id, Clip.episode == episode
+            select(ClipRow).where(
+                ClipRow.experiment_id == self.experiment_id, ClipRow.policy_id == policy_id, ClipRow.episode == episode
             )
         )
         if clip is None:
-            clip = Clip(experiment_id=self.experiment_id, policy_id=policy_id, episode=episode, path=path)
+            clip = ClipRow(experiment_id=self.experiment_id, policy_id=policy_id, episode=episode, path=path)
             session.add(clip)
             session.flush()
         return clip.id
@@ -86,8 +88,8 @@ class DatabaseAnnotator:
         for q in queries:
             with self.db.session() as s:
                 stored = s.scalar(
-                    select(QueryRecord.id).where(
-                        QueryRecord.experiment_id == self.experiment_id, QueryRecord.loop_query_id == q.query_id
+                    select(QueryRow.id).where(
+                        QueryRow.experiment_id == self.experiment_id, QueryRow.loop_query_id == q.query_id
                     )
                 )
             if stored is not None:  # a resumed worker asks again for queries it stored before the crash
@@ -96,7 +98,7 @@ class DatabaseAnnotator:
             with self.db.session() as s:
                 px, pi = self._policy_id(s, q.policy_x, q.iteration), self._policy_id(s, q.policy_i, q.iteration)
                 s.add(
-                    QueryRecord(
+                    QueryRow(
                         experiment_id=self.experiment_id,
                         iteration=q.iteration,
                         loop_query_id=q.query_id,
@@ -118,11 +120,9 @@ class DatabaseAnnotator:
             return {}
         with self.db.session() as s:
             rows = s.execute(
-                select(QueryRecord, Label)
-                .join(Label, Label.query_id == QueryRecord.id, isouter=True)
-                .where(
-                    QueryRecord.experiment_id == self.experiment_id, QueryRecord.loop_query_id.in_(self._outstanding)
-                )
+                select(QueryRow, LabelRow)
+                .join(LabelRow, LabelRow.query_id == QueryRow.id, isouter=True)
+                .where(QueryRow.experiment_id == self.experiment_id, QueryRow.loop_query_id.in_(self._outstanding))
             ).all()
             if len(rows) < len(self._outstanding) or any(label is None for _, label in rows):
                 return {}

@@ -2,7 +2,8 @@
 
 Both run inside one BEGIN IMMEDIATE transaction (``Database.session``), so concurrent annotators, server
 processes and the worker see each other's leases and labels: a query is never served to two annotators at once,
-and a label is either stored whole or not at all.
+and a label is either stored whole or not at all. A request that cannot be honoured raises one of
+``trainer.store.errors``.
 """
 
 from __future__ import annotations
@@ -13,25 +14,18 @@ from datetime import datetime, timedelta
 from sqlalchemy import or_, select
 from sqlalchemy.orm import Session
 
-from trainer.store.models import CHOICES, Annotator, Label, QueryRecord, as_utc, canonical_label, utcnow
+from trainer.store.choices import CHOICES, canonical_label
+from trainer.store.errors import Conflict, Forbidden, InvalidInput, NotFound
+from trainer.store.models import AnnotatorRow, LabelRow, QueryRow, as_utc, utcnow
 
 
-class StoreError(Exception):
-    """A request that cannot be honoured; ``status`` is the HTTP status the API answers with."""
-
-    def __init__(self, status: int, message: str) -> None:
-        super().__init__(message)
-        self.status = status
-        self.message = message
-
-
-def get_annotator(session: Session, name: str) -> Annotator:
+def get_annotator(session: Session, name: str) -> AnnotatorRow:
     name = name.strip()
     if not name or len(name) > 100:
-        raise StoreError(422, "annotator name must be 1 to 100 characters")
-    annotator = session.scalar(select(Annotator).where(Annotator.name == name))
+        raise InvalidInput("annotator name must be 1 to 100 characters")
+    annotator = session.scalar(select(AnnotatorRow).where(AnnotatorRow.name == name))
     if annotator is None:
-        annotator = Annotator(name=name)
+        annotator = AnnotatorRow(name=name)
         session.add(annotator)
         session.flush()
     return annotator
@@ -40,37 +34,37 @@ def get_annotator(session: Session, name: str) -> Annotator:
 def free_to_lease(now: datetime):
     """The queries anyone may take now: pending ones, and leased ones whose lease has expired."""
     return or_(
-        QueryRecord.status == "pending",
-        (QueryRecord.status == "leased") & (QueryRecord.lease_expires_at <= now),
+        QueryRow.status == "pending",
+        (QueryRow.status == "leased") & (QueryRow.lease_expires_at <= now),
     )
 
 
 def lease_next_query(
     session: Session, experiment_id: int, annotator_name: str, lease_seconds: float, now: datetime | None = None
-) -> QueryRecord | None:
+) -> QueryRow | None:
     """The query this annotator should answer now: the one already leased to them (a reloaded page gets the
     same query), else the oldest pending one or one whose lease expired. None when nothing is waiting."""
     now = now or utcnow()
     annotator = get_annotator(session, annotator_name)
     mine = session.scalar(
-        select(QueryRecord)
+        select(QueryRow)
         .where(
-            QueryRecord.experiment_id == experiment_id,
-            QueryRecord.status == "leased",
-            QueryRecord.leased_to == annotator.id,
+            QueryRow.experiment_id == experiment_id,
+            QueryRow.status == "leased",
+            QueryRow.leased_to == annotator.id,
         )
-        .order_by(QueryRecord.id)
+        .order_by(QueryRow.id)
     )
     if mine is not None and as_utc(mine.lease_expires_at) > now:
         mine.lease_expires_at = now + timedelta(seconds=lease_seconds)
         return mine
     free = session.scalar(
-        select(QueryRecord)
+        select(QueryRow)
         .where(
-            QueryRecord.experiment_id == experiment_id,
+            QueryRow.experiment_id == experiment_id,
             free_to_lease(now),
         )
-        .order_by(QueryRecord.id)
+        .order_by(QueryRow.id)
         .limit(1)
         .with_for_update(skip_locked=True)
     )
@@ -80,8 +74,8 @@ def lease_next_query(
 
 
 def lease_query(
-    query: QueryRecord, annotator: Annotator, lease_seconds: float, now: datetime | None = None
-) -> QueryRecord:
+    query: QueryRow, annotator: AnnotatorRow, lease_seconds: float, now: datetime | None = None
+) -> QueryRow:
     """Lease this query to the annotator (the caller has checked that it is free)."""
     now = now or utcnow()
     query.status, query.leased_to, query.leased_at = "leased", annotator.id, now
@@ -91,7 +85,7 @@ def lease_query(
 
 @dataclass
 class LabelResult:
-    label: Label
+    label: LabelRow
     created: bool
     """False when the same answer had been stored before (an idempotent repeat)."""
 
@@ -101,19 +95,19 @@ def submit_label(
 ) -> LabelResult:
     now = now or utcnow()
     if choice not in CHOICES:
-        raise StoreError(422, f"choice must be one of: {', '.join(CHOICES)}; got {choice!r}")
-    query = session.get(QueryRecord, query_id)
+        raise InvalidInput(f"choice must be one of: {', '.join(CHOICES)}; got {choice!r}")
+    query = session.get(QueryRow, query_id)
     if query is None:
-        raise StoreError(404, f"no query {query_id}")
+        raise NotFound(f"no query {query_id}")
     annotator = get_annotator(session, annotator_name)
     if query.label is not None:
         if query.label.annotator_id == annotator.id and query.label.choice == choice:
             return LabelResult(query.label, created=False)
-        raise StoreError(409, f"query {query_id} already has a different answer")
+        raise Conflict(f"query {query_id} already has a different answer")
     if query.status != "leased" or query.leased_to != annotator.id:
-        raise StoreError(409, f"query {query_id} is not leased to {annotator.name!r}; ask for the next query first")
+        raise Conflict(f"query {query_id} is not leased to {annotator.name!r}; ask for the next query first")
     leased_at = as_utc(query.leased_at)
-    label = Label(
+    label = LabelRow(
         query_id=query.id,
         annotator_id=annotator.id,
         choice=choice,
@@ -128,17 +122,17 @@ def submit_label(
     return LabelResult(label, created=True)
 
 
-def undo_label(session: Session, query_id: int, annotator_name: str, lease_seconds: float = 300.0) -> QueryRecord:
+def undo_label(session: Session, query_id: int, annotator_name: str, lease_seconds: float = 300.0) -> QueryRow:
     """Delete one's own label while its batch is still open (the worker has not taken it); the query goes back
     to being leased to them."""
-    query = session.get(QueryRecord, query_id)
+    query = session.get(QueryRow, query_id)
     if query is None or query.label is None:
-        raise StoreError(404, f"query {query_id} has no answer to undo")
+        raise NotFound(f"query {query_id} has no answer to undo")
     annotator = get_annotator(session, annotator_name)
     if query.label.annotator_id != annotator.id:
-        raise StoreError(403, f"query {query_id} was answered by someone else")
+        raise Forbidden(f"query {query_id} was answered by someone else")
     if query.closed:
-        raise StoreError(409, f"the batch of query {query_id} is closed: its labels are in use")
+        raise Conflict(f"the batch of query {query_id} is closed: its labels are in use")
     session.delete(query.label)
     query.label = None
     now = utcnow()
@@ -150,9 +144,9 @@ def undo_label(session: Session, query_id: int, annotator_name: str, lease_secon
 def release_lease(session: Session, query_id: int, annotator_name: str) -> bool:
     """Give a leased query back at once (the annotator closed the tab) instead of when its lease expires.
     Releasing a query one does not hold changes nothing, so a repeated or late release is harmless."""
-    query = session.get(QueryRecord, query_id)
+    query = session.get(QueryRow, query_id)
     if query is None:
-        raise StoreError(404, f"no query {query_id}")
+        raise NotFound(f"no query {query_id}")
     annotator = get_annotator(session, annotator_name)
     if query.status != "leased" or query.leased_to != annotator.id:
         return False

@@ -1,7 +1,8 @@
 """The database schema (SQLAlchemy 2 typed models). Worker and server meet here and in the media folder.
 
 Structured values that are read whole and never queried by field (configs, metrics, features) are JSON
-columns; everything the API filters or joins on is a real column.
+columns; everything the API filters or joins on is a real column. Every model is a ``...Row``, so that none
+shares a name with the loop's concepts (its ``Experiment``, the ``Annotator`` protocol, ``Query``).
 """
 
 from __future__ import annotations
@@ -27,10 +28,9 @@ class Base(DeclarativeBase):
 
 EXPERIMENT_STATUSES = ("created", "running", "paused", "stopped", "finished", "failed")
 QUERY_STATUSES = ("pending", "leased", "labelled")
-CHOICES = ("left", "right", "cant_decide")
 
 
-class Experiment(Base):
+class ExperimentRow(Base):
     __tablename__ = "experiments"
 
     id: Mapped[int] = mapped_column(primary_key=True)
@@ -59,10 +59,10 @@ class Experiment(Base):
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
     updated_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow, onupdate=utcnow)
 
-    iterations: Mapped[list[Iteration]] = relationship(back_populates="experiment", order_by="Iteration.index")
+    iterations: Mapped[list[IterationRow]] = relationship(back_populates="experiment", order_by="IterationRow.index")
 
 
-class Iteration(Base):
+class IterationRow(Base):
     __tablename__ = "iterations"
     __table_args__ = (UniqueConstraint("experiment_id", "index"),)
 
@@ -73,10 +73,10 @@ class Iteration(Base):
     """The iteration's line of ``iterations.jsonl``."""
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
 
-    experiment: Mapped[Experiment] = relationship(back_populates="iterations")
+    experiment: Mapped[ExperimentRow] = relationship(back_populates="iterations")
 
 
-class PolicyRecord(Base):
+class PolicyRow(Base):
     __tablename__ = "policies"
     __table_args__ = (UniqueConstraint("experiment_id", "key"),)
 
@@ -93,7 +93,7 @@ class PolicyRecord(Base):
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
 
 
-class Clip(Base):
+class ClipRow(Base):
     __tablename__ = "clips"
 
     id: Mapped[int] = mapped_column(primary_key=True)
@@ -107,7 +107,7 @@ class Clip(Base):
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
 
 
-class Annotator(Base):
+class AnnotatorRow(Base):
     __tablename__ = "annotators"
 
     id: Mapped[int] = mapped_column(primary_key=True)
@@ -115,7 +115,7 @@ class Annotator(Base):
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
 
 
-class QueryRecord(Base):
+class QueryRow(Base):
     __tablename__ = "queries"
 
     id: Mapped[int] = mapped_column(primary_key=True)
@@ -141,10 +141,10 @@ class QueryRecord(Base):
     leased_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
 
-    label: Mapped[Label | None] = relationship(back_populates="query", uselist=False)
+    label: Mapped[LabelRow | None] = relationship(back_populates="query", uselist=False)
 
 
-class Label(Base):
+class LabelRow(Base):
     __tablename__ = "labels"
 
     id: Mapped[int] = mapped_column(primary_key=True)
@@ -159,12 +159,12 @@ class Label(Base):
     """From the lease (the clips being served) to the answer."""
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
 
-    query: Mapped[QueryRecord] = relationship(back_populates="label")
+    query: Mapped[QueryRow] = relationship(back_populates="label")
 
 
-def experiment_row(cfg, **fields: object) -> Experiment:
+def experiment_row(cfg, **fields: object) -> ExperimentRow:
     """The row of a validated ``ExperimentConfig`` (kept whole as JSON), plus name, status or access code."""
-    return Experiment(
+    return ExperimentRow(
         task=cfg.task,
         method=cfg.method,
         annotator=cfg.annotator,
@@ -175,11 +175,3 @@ def experiment_row(cfg, **fields: object) -> Experiment:
         config=cfg.to_dict(),
         **fields,
     )
-
-
-def canonical_label(choice: str, left_is_x: bool) -> float:
-    """y = P(x preferred over i) from the side the annotator picked."""
-    if choice == "cant_decide":
-        return 0.5
-    picked_left = choice == "left"
-    return 1.0 if picked_left == left_is_x else 0.0

@@ -1,0 +1,265 @@
+"""The worker's own behaviour on real SQLite files migrated by Alembic: claims, progress, mirroring, the annotator.
+
+Nothing here trains a policy: archives hold seed policies with short real rollouts, as the loop leaves them.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass, field
+from datetime import timedelta
+
+import pytest
+from sqlalchemy import func, select
+
+from trainer.annotators import LABELS, Query
+from trainer.features.tasks import get_task
+from trainer.loop.config import ExperimentConfig
+from trainer.loop.progress import Phase
+from trainer.preference.archive import ArchiveEntry, PolicyArchive, seed_policy
+from trainer.preference.commands import seed_commands
+from trainer.rl.evaluate import generate_trajectories
+from trainer.store.choices import canonical_label, choice_for
+from trainer.store.db import Database
+from trainer.store.media import ExperimentMedia, MediaLayout
+from trainer.store.models import (
+    AnnotatorRow,
+    ClipRow,
+    ExperimentRow,
+    IterationRow,
+    LabelRow,
+    PolicyRow,
+    QueryRow,
+    experiment_row,
+)
+from trainer.store.settings import Settings
+from trainer.worker import Interrupted, Worker
+from trainer.worker.annotator import PlatformAnnotator
+from trainer.worker.claims import HEARTBEAT_TIMEOUT, claim, release
+from trainer.worker.mirror import mirror_run
+from trainer.worker.progress import ProgressReporter, eta_s
+from trainer.worker.reference import ensure_reference
+from trainer.worker.worker import loop_progress
+
+
+@pytest.fixture
+def db(database_url):
+    database = Database(database_url)
+    yield database
+    database.dispose()
+
+
+def new_experiment(db: Database, status: str = "running", **config: object) -> int:
+    with db.session() as s:
+        row = experiment_row(ExperimentConfig(preset="tiny", nthread=2, **config).validated(), status=status)
+        s.add(row)
+        s.flush()
+        return row.id
+
+
+def experiment(db: Database, experiment_id: int) -> ExperimentRow:
+    with db.session() as s:
+        return s.get(ExperimentRow, experiment_id)
+
+
+def set_fields(db: Database, experiment_id: int, **fields: object) -> None:
+    """Change the row as the API or another worker would, in a transaction of its own."""
+    with db.session() as s:
+        row = s.get(ExperimentRow, experiment_id)
+        for name, value in fields.items():
+            setattr(row, name, value)
+
+
+@dataclass
+class LoopRun:
+    """What a loop run exposes to the worker: its finished iterations and its (real) policy archive."""
+
+    archive: PolicyArchive
+    iterations: list[dict] = field(default_factory=list)
+
+
+def seeded_archive(files: ExperimentMedia, tiny_cfg, n: int = 2) -> PolicyArchive:
+    """The run's archive with ``n`` seed policies, each with a bank of two short real episodes."""
+    archive = PolicyArchive(files.policies_dir)
+    task = get_task("posture")
+    for k, command in enumerate(seed_commands(task, n, "stratified", lambda *_: 0)):
+        policy = seed_policy(command)
+        rollout = generate_trajectories(policy, tiny_cfg, 2, seed=k, episode_length=20)
+        features = {"body_height": 0.4 + 0.05 * k}
+        archive.add(ArchiveEntry(f"seed-{k:02d}", "seed", 0, features, d_pref=0.1 * k), policy, rollout)
+    return archive
+
+
+def test_workers_never_claim_the_same_running_experiment(database_url, tmp_path):
+    first = Database(database_url)
+    ids = [new_experiment(first) for _ in range(2)]
+    new_experiment(first, status="paused")  # only running experiments are claimed
+    settings = Settings(data_dir=tmp_path, database_url=database_url)
+    workers = [Worker(settings, worker_id=f"w{k}") for k in range(6)]
+    start = threading.Barrier(len(workers))
+    claimed: dict[str, int | None] = {}
+
+    def take(worker: Worker) -> None:
+        start.wait()
+        claimed[worker.id] = worker.claim()
+
+    threads = [threading.Thread(target=take, args=(w,)) for w in workers]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    won = {wid: eid for wid, eid in claimed.items() if eid is not None}
+    assert sorted(won.values()) == ids
+    for wid, eid in won.items():
+        assert experiment(first, eid).worker == wid
+        assert claim(first, wid) == eid  # a worker takes its own claim back (a restart with the same id)
+    for w in workers:
+        w.db.dispose()
+    first.dispose()
+
+
+def test_a_silent_claim_is_taken_over_and_a_fresh_one_is_not(db):
+    eid = new_experiment(db)
+    assert claim(db, "a") == eid
+    set_fields(db, eid, heartbeat_at=experiment(db, eid).heartbeat_at - timedelta(seconds=5))
+    assert claim(db, "b") is None
+    set_fields(db, eid, heartbeat_at=experiment(db, eid).heartbeat_at - HEARTBEAT_TIMEOUT)
+    assert claim(db, "b") == eid
+    assert experiment(db, eid).worker == "b"
+
+
+def test_release_frees_only_ones_own_claim_and_records_the_outcome(db):
+    eid = new_experiment(db)
+    claim(db, "a")
+    release(db, eid, "b", "failed", "RuntimeError: boom")
+    row = experiment(db, eid)
+    assert (row.worker, row.status, row.message) == ("a", "failed", "RuntimeError: boom")
+    release(db, eid, "a")
+    row = experiment(db, eid)
+    assert (row.worker, row.status) == (None, "failed")
+
+
+def test_progress_is_published_at_most_once_an_interval_and_a_pause_interrupts(db):
+    eid = new_experiment(db)
+    reporter = ProgressReporter(db, eid, interval_s=60.0)
+    reporter.report(Phase.POLICY_LEARNING, 0.5, 12.0, iteration=1)
+    row = experiment(db, eid)
+    assert (row.phase, row.progress, row.eta_s, row.iteration) == ("policy learning", 0.5, 12.0, 1)
+    assert row.heartbeat_at is not None
+    set_fields(db, eid, status="paused")
+    reporter.report(Phase.POLICY_LEARNING, 0.75)  # within the interval: neither written nor checked
+    assert experiment(db, eid).progress == 0.5
+    with pytest.raises(Interrupted, match="paused"):
+        reporter.report(Phase.EVALUATION)  # a new phase goes out at once
+    row = experiment(db, eid)
+    assert (row.phase, row.progress, row.eta_s) == ("evaluation", 0.5, None)  # None keeps the stored share
+    set_fields(db, eid, status="stopped")
+    with pytest.raises(Interrupted, match="stopped"):
+        reporter.report(Phase.EVALUATION, force=True)
+
+
+def test_eta_from_step_of_steps(db):
+    assert eta_s(10.0, 0.25) == 30.0
+    assert eta_s(4.0, 1.0) == 0.0
+    assert eta_s(0.0, 0.0) == 0.0
+    reporter = ProgressReporter(db, new_experiment(db))
+    assert reporter.estimate(Phase.POLICY_LEARNING, 1, 4) == (0.25, None)  # its clock has not started
+    reporter.report(Phase.POLICY_LEARNING, 0.0)
+    time.sleep(0.05)
+    progress, eta = reporter.estimate(Phase.POLICY_LEARNING, 1, 4)
+    assert progress == 0.25 and eta >= 3 * 0.05
+    assert reporter.estimate(Phase.EVALUATION, 1, 4) == (0.25, None)
+    assert reporter.estimate(Phase.POLICY_LEARNING, None, None) == (None, None)
+
+
+def test_the_mirror_copies_iterations_and_policies_once(db, tmp_path, tiny_cfg):
+    eid = new_experiment(db)
+    files = MediaLayout(tmp_path / "media").experiment(eid)
+    run = LoopRun(seeded_archive(files, tiny_cfg), [{"iteration": 1, "d_pref": 0.3}])
+
+    def stored() -> tuple[list[tuple], list[tuple]]:
+        with db.session() as s:
+            its = s.execute(select(IterationRow.index, IterationRow.metrics).where(IterationRow.experiment_id == eid))
+            policies = s.execute(
+                select(PolicyRow.key, PolicyRow.kind, PolicyRow.checkpoint, PolicyRow.features, PolicyRow.d_pref)
+                .where(PolicyRow.experiment_id == eid)
+                .order_by(PolicyRow.key)
+            )
+            return sorted(its.all()), [tuple(p) for p in policies]
+
+    mirror_run(db, files, run)
+    first = stored()
+    assert first[0] == [(1, {"iteration": 1, "d_pref": 0.3})]
+    assert [p[:2] for p in first[1]] == [("seed-00", "seed"), ("seed-01", "seed")]
+    for key, _, checkpoint, features, d_pref in first[1]:
+        assert checkpoint == f"experiments/{eid}/run/policies/{key}.pt"
+        assert MediaLayout(tmp_path / "media").path(checkpoint).is_file()
+        assert features == run.archive.entries[key].features and d_pref == run.archive.entries[key].d_pref
+    mirror_run(db, files, run)
+    assert stored() == first
+    run.iterations.append({"iteration": 2, "d_pref": 0.2})
+    mirror_run(db, files, run)
+    assert [i for i, _ in stored()[0]] == [1, 2]
+
+
+def test_the_progress_callback_mirrors_before_it_publishes(db, tmp_path, tiny_cfg):
+    eid = new_experiment(db)
+    files = MediaLayout(tmp_path / "media").experiment(eid)
+    run = LoopRun(seeded_archive(files, tiny_cfg, n=1))
+    on_event = loop_progress(db, files, run, ProgressReporter(db, eid))
+    on_event({"phase": "policy learning", "iteration": 1, "step": 1, "steps": 4})
+    with db.session() as s:
+        assert s.scalar(select(func.count()).select_from(PolicyRow)) == 0  # not mirrored while learning
+    on_event({"phase": Phase.QUERY_COLLECTION, "iteration": 1, "queries": 5})
+    with db.session() as s:
+        assert s.scalars(select(PolicyRow.key)).all() == ["seed-00"]
+    run.iterations.append({"iteration": 1, "d_pref": 0.3})
+    on_event({"phase": Phase.ITERATION_DONE, "iteration": 1})
+    row = experiment(db, eid)
+    assert (row.phase, row.iteration) == ("iteration done", 1)
+    with db.session() as s:
+        assert s.scalars(select(IterationRow.index)).all() == [1]
+
+
+@pytest.mark.parametrize("left_is_x", [True, False])
+@pytest.mark.parametrize("y", LABELS)
+def test_a_scripted_answer_is_the_press_that_means_it(y, left_is_x):
+    assert canonical_label(choice_for(y, left_is_x), left_is_x) == y
+
+
+def test_the_platform_annotator_renders_clips_and_stores_scripted_answers(db, tmp_path, tiny_cfg):
+    cfg = ExperimentConfig(preset="tiny", nthread=2, annotator="simulated", threshold="small").validated()
+    eid = new_experiment(db, annotator="simulated", threshold="small")
+    files = MediaLayout(tmp_path / "media").experiment(eid)
+    archive = seeded_archive(files, tiny_cfg)
+    reports: list[tuple[Phase, float | None]] = []
+    annotator = PlatformAnnotator(db, files, cfg, archive.bank, lambda phase, share: reports.append((phase, share)))
+    query = Query(0, 0, "seed-00", 1, "seed-01", 0, archive.features("seed-00")[1], archive.features("seed-01")[0])
+    annotator.request([query])
+    assert reports == [(Phase.RENDERING_CLIPS, 0.0)]
+    clips = sorted(p.name for p in (files.folder / "clips").iterdir())
+    assert clips == ["seed-00_ep001.webm", "seed-01_ep000.webm"]  # no temporary file left behind
+    with db.session() as s:
+        q = s.scalar(select(QueryRow).where(QueryRow.experiment_id == eid))
+        paths = {s.get(ClipRow, q.clip_x_id).path, s.get(ClipRow, q.clip_i_id).path}
+        (label,) = s.scalars(select(LabelRow)).all()
+        assert label.query_id == q.id and label.choice == choice_for(label.y, q.left_is_x)
+        assert s.get(AnnotatorRow, label.annotator_id).name == "simulated-0.2"
+        keys = dict(s.execute(select(PolicyRow.key, PolicyRow.checkpoint)).all())
+    assert paths == {f"experiments/{eid}/clips/{clip}" for clip in clips}
+    assert keys == {k: f"experiments/{eid}/run/policies/{k}.pt" for k in ("seed-00", "seed-01")}
+    assert annotator.collect() == {0: label.y}  # a scripted batch has no undo grace
+    assert annotator.collect() == {}
+    assert reports[-1] == (Phase.WAITING_FOR_LABELS, None)
+
+
+def test_an_existing_reference_clip_is_kept(db, tmp_path):
+    eid = new_experiment(db)
+    files = MediaLayout(tmp_path / "media").experiment(eid)
+    with db.session() as s:
+        s.add(ClipRow(experiment_id=eid, kind="reference", path=files.relative(files.reference_upload)))
+    cfg = ExperimentConfig(preset="tiny", nthread=2).validated()
+    ensure_reference(db, files, cfg, ProgressReporter(db, eid))
+    assert experiment(db, eid).phase == ""  # nothing trained, nothing reported
+    assert not files.folder.exists()

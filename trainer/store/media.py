@@ -1,0 +1,65 @@
+"""The layout of the media folder, the one place that spells it: the worker writes there, the server serves it.
+
+The database stores media-relative POSIX paths (checkpoints, clips), so a data folder can move; ``Path``s are
+for reading and writing the files themselves.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+CLIP_SIZE = (480, 270)
+"""Width and height of the clips the worker renders: the label page shows two side by side."""
+
+
+class ExperimentMedia:
+    """One experiment's files: the loop's run directory with its archive, the query clips and the reference."""
+
+    def __init__(self, root: Path, experiment_id: int) -> None:
+        self.root = root
+        """The media folder."""
+        self.experiment_id = experiment_id
+        self.folder = root / "experiments" / str(experiment_id)
+        self.run_dir = self.folder / "run"
+        """The loop's own run directory; a resumed worker continues from its files."""
+        self.policies_dir = self.run_dir / "policies"
+        """The loop's policy archive: checkpoints and trajectory banks by policy key."""
+        self.reference_checkpoint = self.folder / "reference.pt"
+        self.reference_bank = self.folder / "reference.npz"
+        """The reference policy's rollout, beside its checkpoint like an archive bank."""
+        self.reference_clip = self.folder / "reference.webm"
+        self.reference_upload = self.folder / "reference_upload.webm"
+        """A reference clip the researcher uploaded instead of the trained one."""
+
+    def checkpoint(self, key: str) -> Path:
+        return self.policies_dir / f"{key}.pt"
+
+    def clip(self, policy: str, episode: int) -> Path:
+        """The clip of one archived episode, as a query shows it."""
+        return self.folder / "clips" / f"{policy}_ep{episode:03d}.webm"
+
+    def relative(self, path: Path) -> str:
+        """What the database stores for one of these files."""
+        return path.relative_to(self.root).as_posix()
+
+
+@dataclass(frozen=True)
+class MediaLayout:
+    """The media folder as a whole: experiments' files, and stored relative paths turned back into files."""
+
+    root: Path
+
+    def experiment(self, experiment_id: int) -> ExperimentMedia:
+        return ExperimentMedia(self.root, experiment_id)
+
+    def path(self, relative: str) -> Path:
+        """The file a stored media-relative path names."""
+        return self.root / relative
+
+    def served(self, relative: str) -> Path | None:
+        """The file a request's relative path names, or None when it is not a file inside the folder (no ``..``
+        or link leads out of it)."""
+        root = self.root.resolve()
+        target = (root / relative).resolve()
+        return target if target.is_relative_to(root) and target.is_file() else None
