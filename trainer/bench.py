@@ -12,7 +12,7 @@ import numpy as np
 from tqdm import tqdm
 
 from trainer.features.tasks import FEATURES, get_task
-from trainer.rl.config import LagrangianPPOConfig, get_preset
+from trainer.rl.config import TrainingConfig, get_preset
 from trainer.rl.evaluate import evaluate_policy
 from trainer.rl.policy import Policy
 from trainer.rl.rewards import perfect_reward_kind, target_reward
@@ -25,7 +25,7 @@ LIBRARIES = ("mujoco", "torch", "numpy", "rsl-rl-lib")
 0.025 on 2026-12-13 and to 0.060 on the install of 2026-12-15 (docs/benchmarks.md)."""
 
 
-def raw_rollout_rate(cfg: LagrangianPPOConfig, seconds: float = 6.0) -> tuple[float, float]:
+def raw_rollout_rate(cfg: TrainingConfig, seconds: float = 6.0) -> tuple[float, float]:
     """Policy steps per second of the same environment batch with zero actions and no learning.
 
     Returns (env rate, physics-only rate): the first includes the gait controller, observations and features,
@@ -51,7 +51,7 @@ def _held_command(policy: Policy) -> list[float] | None:
     return np.round(policy(np.zeros((1, policy.meta["num_obs"])))[0, :N_COMMANDS], 4).tolist()
 
 
-def _episodes_per_candidate(cfg: LagrangianPPOConfig) -> int | None:
+def _episodes_per_candidate(cfg: TrainingConfig) -> int | None:
     """How many episodes score each command of the command search (None: PPO has no candidates)."""
     return cfg.episodes_per_candidate if cfg.learner == "command" else None
 

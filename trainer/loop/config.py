@@ -109,7 +109,7 @@ class ExperimentConfig:
         """Check every choice (a ValueError naming the bad field and the choices) and resolve defaults."""
         get_method(self.method)
         get_task(self.task)
-        ppo = get_preset(self.preset)
+        training = get_preset(self.preset)
         if self.annotator not in (*ANNOTATOR_KINDS, "human"):
             raise ValueError(
                 f"unknown annotator {self.annotator!r}; choose one of: {', '.join(ANNOTATOR_KINDS)}, human"
@@ -130,8 +130,8 @@ class ExperimentConfig:
             raise ValueError(f"beta must be in [0, 1], got {self.beta}")
         seeds = self.seed_policies
         if seeds is None:
-            seeds = 10 if ppo.action_space == "gait" else 0
-        if seeds and ppo.action_space != "gait":
+            seeds = 10 if training.action_space == "gait" else 0
+        if seeds and training.action_space != "gait":
             raise ValueError("seed_policies needs the gait action space (they are fixed gait commands); use 0")
         seed_queries = self.seed_queries
         if seed_queries is None:

@@ -42,7 +42,7 @@ from trainer.preference.archive import ArchiveEntry, PolicyArchive, write_json_a
 from trainer.preference.discriminator import Discriminator
 from trainer.preference.reward_model import PreferenceRewardModel
 from trainer.preference.rewards import CombinedReward
-from trainer.rl.config import LagrangianPPOConfig, get_preset
+from trainer.rl.config import TrainingConfig, get_preset
 from trainer.rl.evaluate import Rollout, generate_trajectories
 from trainer.rl.policy import Policy
 
@@ -67,7 +67,7 @@ class Experiment:
             write_json_atomic(self.out / "config.json", checked_config(self.out, self.cfg))
         self.task: Task = get_task(self.cfg.task)
         self.method: Method = get_method(self.cfg.method)
-        self.ppo: LagrangianPPOConfig = get_preset(
+        self.training: TrainingConfig = get_preset(
             self.cfg.preset, num_iterations=self.cfg.ppo_iterations, nthread=self.cfg.nthread
         )
         if annotator is None and self.cfg.annotator != "human" and not read_only:
@@ -76,7 +76,7 @@ class Experiment:
         """None for a human experiment until the platform's worker gives it its database annotator."""
         self.progress = progress or (lambda _event: None)
         self.archive = PolicyArchive(self.out / "policies")
-        parts = build_parts(self.method, self.cfg, self.ppo, self.task, self.archive, self._seed)
+        parts = build_parts(self.method, self.cfg, self.training, self.task, self.archive, self._seed)
         self.learner, self.query_maker = parts.learner, parts.query_maker
         self.diversity, self.update = parts.diversity, parts.update
         self.iterations = read_jsonl(self.out / "iterations.jsonl")
@@ -195,7 +195,7 @@ class Experiment:
     def _evaluate(self, i: int, policy: Policy) -> tuple[Rollout, Rollout, np.ndarray]:
         """(evaluation rollout, query bank, f(pi)); the query maker decides the bank."""
         self.progress({"phase": Phase.EVALUATION, "iteration": i, "queries": self.total_queries})
-        evaluation = generate_trajectories(policy, self.ppo, self.ppo.eval_episodes, self._seed("eval", i))
+        evaluation = generate_trajectories(policy, self.training, self.training.eval_episodes, self._seed("eval", i))
         bank = self.query_maker.bank(i, policy, evaluation)
         return evaluation, bank, np.nanmean(evaluation.episode_features, axis=0)
 
@@ -227,7 +227,7 @@ class Experiment:
             "d_pref": error,
             "min_d_pref": min(previous_min, error),
             "features": named(f_pi),
-            "constraint_satisfaction": float(evaluation.within_budgets(self.ppo.cost_limit).mean()),
+            "constraint_satisfaction": float(evaluation.within_budgets(self.training.cost_limit).mean()),
             "fall_rate": float(evaluation.fell.mean()),
             "diversity_reward": diversity_kind,
             **timing,

@@ -18,7 +18,7 @@ import torch
 from trainer.features.tasks import Task
 from trainer.preference.commands import feature_commands, random_command
 from trainer.preference.reward_model import PreferenceRewardModel
-from trainer.rl.config import LagrangianPPOConfig
+from trainer.rl.config import TrainingConfig
 from trainer.rl.constraints import CONSTRAINTS
 from trainer.rl.policy import Policy
 from trainer.rl.result import ProgressFn, TrainResult
@@ -34,7 +34,7 @@ SeedFn = Callable[..., int]
 class LearnerContext:
     """What every learner is built from: the run's learner configuration, task, seeds and archive folder."""
 
-    ppo: LagrangianPPOConfig
+    training: TrainingConfig
     task: Task
     seed: SeedFn
     root: Path
@@ -83,14 +83,14 @@ class FreshPPO:
 
     def _start(self, i: int) -> np.ndarray | None:
         c = self.ctx
-        if c.init_spread > 0 and c.ppo.action_space == "gait":
+        if c.init_spread > 0 and c.training.action_space == "gait":
             return random_command(c.task, np.random.default_rng(c.seed("init", i)), c.init_spread)
         return None
 
     def _train(self, i: int, reward: RewardFn, on_step: ProgressFn, resume: dict | None) -> TrainResult:
         start = self._start(i) if resume is None else None
         c = self.ctx
-        return train_policy(c.ppo, reward, c.seed("train", i), on_step, resume, start, feature_commands(c.task))
+        return train_policy(c.training, reward, c.seed("train", i), on_step, resume, start, feature_commands(c.task))
 
     def learn(
         self, i: int, reward: RewardFn, reward_model: PreferenceRewardModel, on_step: ProgressFn
@@ -126,7 +126,7 @@ class OffPolicySAC:
         self, i: int, reward: RewardFn, reward_model: PreferenceRewardModel, on_step: ProgressFn
     ) -> tuple[Policy, dict]:
         c = self.ctx
-        agent = SACAgent(c.ppo, SAC_PRESETS[c.preset], c.seed("sac", i))
+        agent = SACAgent(c.training, SAC_PRESETS[c.preset], c.seed("sac", i))
         try:
             if i == 1:
                 agent.pretrain(on_step)

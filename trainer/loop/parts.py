@@ -13,7 +13,7 @@ from trainer.loop.queries import PolicyToPolicy, QueryMaker, WithinPolicy
 from trainer.loop.reward_update import RewardUpdate
 from trainer.preference.archive import PolicyArchive
 from trainer.preference.sampler import QuerySampler
-from trainer.rl.config import LagrangianPPOConfig
+from trainer.rl.config import TrainingConfig
 
 
 @dataclass(frozen=True)
@@ -25,16 +25,16 @@ class MethodParts:
 
 
 def build_parts(
-    method: Method, cfg: ExperimentConfig, ppo: LagrangianPPOConfig, task: Task, archive: PolicyArchive, seed: SeedFn
+    method: Method, cfg: ExperimentConfig, training: TrainingConfig, task: Task, archive: PolicyArchive, seed: SeedFn
 ) -> MethodParts:
-    context = LearnerContext(ppo, task, seed, archive.root, cfg.init_spread, cfg.reward_scale, cfg.preset)
+    context = LearnerContext(training, task, seed, archive.root, cfg.init_spread, cfg.reward_scale, cfg.preset)
     learner = LEARNERS[method.learner](context)
     if method.queries == "policy-to-policy":
         query_maker: QueryMaker = PolicyToPolicy(
-            QuerySampler(cfg.alpha), ppo, task, seed, cfg.seed_policies, cfg.seed_design
+            QuerySampler(cfg.alpha), training, task, seed, cfg.seed_policies, cfg.seed_design
         )
     else:
-        query_maker = WithinPolicy(ppo, seed)
+        query_maker = WithinPolicy(training, seed)
     diversity: DiversityTerm = NoDiversity()
     if method.diversity == "discriminator":
         diversity = DiscriminatorDiversity(task, cfg.rd_partners, cfg.rd_every, cfg.deadlock_breaker, seed)
@@ -47,7 +47,7 @@ def build_parts(
         seed,
         cfg.ties,
         query_maker.needs_discriminator,
-        ppo.episode_length,
+        training.episode_length,
         cfg.queries_per_iteration,
     )
     return MethodParts(learner, query_maker, diversity, update)

@@ -22,7 +22,7 @@ from trainer.preference.archive import ArchiveEntry, PolicyArchive, seed_policy
 from trainer.preference.commands import seed_commands
 from trainer.preference.discriminator import Discriminator
 from trainer.preference.sampler import QuerySampler
-from trainer.rl.config import LagrangianPPOConfig
+from trainer.rl.config import TrainingConfig
 from trainer.rl.evaluate import Rollout, generate_trajectories
 from trainer.rl.policy import Policy
 
@@ -60,13 +60,13 @@ class PolicyToPolicy:
     def __init__(
         self,
         sampler: QuerySampler,
-        ppo: LagrangianPPOConfig,
+        training: TrainingConfig,
         task: Task,
         seed: SeedFn,
         seed_policies: int,
         seed_design: str,
     ) -> None:
-        self.sampler, self.ppo, self.task, self.seed = sampler, ppo, task, seed
+        self.sampler, self.training, self.task, self.seed = sampler, training, task, seed
         self.seed_policies, self.seed_design = seed_policies, seed_design
 
     def seed_archive(self, archive: PolicyArchive, progress: ProgressFn) -> None:
@@ -79,7 +79,9 @@ class PolicyToPolicy:
         for k in range(have, self.seed_policies):
             progress({"phase": Phase.SEEDING_ARCHIVE, "iteration": 0, "step": k, "steps": self.seed_policies})
             policy = seed_policy(commands[k])
-            rollout = generate_trajectories(policy, self.ppo, self.ppo.eval_episodes, self.seed("seed-rollout", k))
+            rollout = generate_trajectories(
+                policy, self.training, self.training.eval_episodes, self.seed("seed-rollout", k)
+            )
             f_pi = np.nanmean(rollout.episode_features, axis=0)
             entry = ArchiveEntry(f"seed-{k:02d}", "seed", 0, named(f_pi), float(d_pref(f_pi, self.task)))
             archive.add(entry, policy, rollout)
@@ -135,8 +137,8 @@ class WithinPolicy:
 
     needs_discriminator = False
 
-    def __init__(self, ppo: LagrangianPPOConfig, seed: SeedFn) -> None:
-        self.ppo, self.seed = ppo, seed
+    def __init__(self, training: TrainingConfig, seed: SeedFn) -> None:
+        self.training, self.seed = training, seed
 
     def seed_archive(self, archive: PolicyArchive, progress: ProgressFn) -> None:
         """No seeds: the first queries are between episodes of the first policy."""
@@ -148,7 +150,9 @@ class WithinPolicy:
 
     def bank(self, i: int, policy: Policy, evaluation: Rollout) -> Rollout:
         std = np.asarray(policy.meta["action_std"])
-        return generate_trajectories(policy, self.ppo, self.ppo.eval_episodes, self.seed("bank", i), action_std=std)
+        return generate_trajectories(
+            policy, self.training, self.training.eval_episodes, self.seed("bank", i), action_std=std
+        )
 
     def make(
         self,

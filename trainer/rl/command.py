@@ -35,7 +35,7 @@ from collections.abc import Sequence
 import cma
 import numpy as np
 
-from trainer.rl.config import LagrangianPPOConfig
+from trainer.rl.config import TrainingConfig
 from trainer.rl.constraints import CONSTRAINT_NAMES, step_costs
 from trainer.rl.policy import Policy
 from trainer.rl.result import ProgressFn, TrainResult, seed_everything
@@ -50,7 +50,7 @@ def _cma_seed(seed: int) -> int:
 
 
 def train_command(
-    cfg: LagrangianPPOConfig,
+    cfg: TrainingConfig,
     reward_fn: RewardFn,
     seed: int,
     progress: ProgressFn | None = None,
@@ -124,7 +124,7 @@ def train_command(
         env.close()
 
 
-def episode_fitness(total: np.ndarray, costs: np.ndarray, cfg: LagrangianPPOConfig) -> np.ndarray:
+def episode_fitness(total: np.ndarray, costs: np.ndarray, cfg: TrainingConfig) -> np.ndarray:
     """Mean per-step reward of each episode (``total`` summed over its steps, (N,)) less the exact penalty on
     each constraint's episode cost (N, 4) beyond the budget d and a fixed charge if any budget broke."""
     excess = np.maximum(costs - cfg.cost_limit, 0.0)
@@ -133,7 +133,7 @@ def episode_fitness(total: np.ndarray, costs: np.ndarray, cfg: LagrangianPPOConf
 
 
 def _episodes(
-    env: QuadrupedEnv, cfg: LagrangianPPOConfig, reward_fn: RewardFn, candidates: np.ndarray
+    env: QuadrupedEnv, cfg: TrainingConfig, reward_fn: RewardFn, candidates: np.ndarray
 ) -> tuple[np.ndarray, dict]:
     """Each row of ``candidates`` held for one episode in each of ``num_envs / len(candidates)`` environments,
     on starts shared by all candidates; returns each candidate's mean fitness (``episode_fitness``: the caller's

@@ -1,4 +1,9 @@
-"""Hyper-parameters of Lagrangian PPO, in one documented dataclass, and the presets tiny / fast / paper."""
+"""What one policy's training depends on, in one documented dataclass, and the presets tiny / fast / paper.
+
+One dataclass for the environment batch (E, T, action space, threads), the learner (the command search or
+Lagrangian PPO; SAC takes its own ``SACConfig`` beside it), the constraint budgets and the evaluation, because a
+preset fixes them together and a policy is reproducible from this and a seed.
+"""
 
 from __future__ import annotations
 
@@ -6,7 +11,7 @@ from dataclasses import asdict, dataclass, replace
 
 
 @dataclass(frozen=True)
-class LagrangianPPOConfig:
+class TrainingConfig:
     """Everything one policy's training depends on; a policy is reproducible from this and a seed."""
 
     preset: str = "fast"
@@ -88,8 +93,8 @@ TARGET_REWARDS = ("episode", "step")
 """Stand-ins for R_H when f* is known (``trainer.rl.rewards``): the episode's -d_pref(f(tau)) at its end, or each
 step's -d_pref."""
 
-PRESETS: dict[str, LagrangianPPOConfig] = {
-    "tiny": LagrangianPPOConfig(
+PRESETS: dict[str, TrainingConfig] = {
+    "tiny": TrainingConfig(
         preset="tiny",
         num_envs=16,
         num_steps_per_env=16,
@@ -99,8 +104,8 @@ PRESETS: dict[str, LagrangianPPOConfig] = {
         episode_length=64,
         episodes_per_candidate=2,
     ),
-    "fast": LagrangianPPOConfig(),
-    "paper": LagrangianPPOConfig(
+    "fast": TrainingConfig(),
+    "paper": TrainingConfig(
         preset="paper",
         action_space="joint",
         learner="ppo",
@@ -115,7 +120,7 @@ PRESETS: dict[str, LagrangianPPOConfig] = {
 }
 
 
-def get_preset(name: str, **overrides: object) -> LagrangianPPOConfig:
+def get_preset(name: str, **overrides: object) -> TrainingConfig:
     """The preset called ``name`` with field overrides; unknown names raise a ValueError listing the choices."""
     if name not in PRESETS:
         raise ValueError(f"unknown preset {name!r}; choose one of: {', '.join(PRESETS)}")

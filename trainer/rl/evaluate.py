@@ -8,7 +8,7 @@ import numpy as np
 
 from trainer.features.extractor import d_pref, policy_features
 from trainer.features.tasks import FEATURE_NAMES, Task
-from trainer.rl.config import LagrangianPPOConfig
+from trainer.rl.config import TrainingConfig
 from trainer.rl.constraints import CONSTRAINT_NAMES, step_costs
 from trainer.rl.policy import Policy
 from trainer.sim.env import QuadrupedEnv
@@ -43,7 +43,7 @@ class Rollout:
 
 def generate_trajectories(
     policy: Policy,
-    cfg: LagrangianPPOConfig,
+    cfg: TrainingConfig,
     episodes: int,
     seed: int,
     episode_length: int | None = None,
@@ -108,7 +108,7 @@ class Evaluation:
         return asdict(self)
 
 
-def evaluate_policy(policy: Policy, cfg: LagrangianPPOConfig, task: Task, seed: int) -> Evaluation:
+def evaluate_policy(policy: Policy, cfg: TrainingConfig, task: Task, seed: int) -> Evaluation:
     """The benchmark's metrics over ``cfg.eval_episodes`` fresh episodes (seeded apart from training)."""
     roll = generate_trajectories(policy, cfg, cfg.eval_episodes, seed)
     f_pi = np.nanmean(roll.episode_features, axis=0)

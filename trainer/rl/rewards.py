@@ -3,7 +3,7 @@
 A reward function takes one batched ``StepBatch`` and returns one reward per environment (N,). It sees the
 per-step features in table units and the step's state quantities, which is exactly what R_H (an MLP on
 normalised features) and R_D (a discriminator on partial trajectories) need, so they plug in unchanged.
-Rewards should be of order one per step; ``LagrangianPPOConfig.alive_bonus`` is added on top.
+Rewards should be of order one per step; ``TrainingConfig.alive_bonus`` is added on top.
 """
 
 from __future__ import annotations

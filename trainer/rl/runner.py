@@ -19,7 +19,7 @@ import torch
 from rsl_rl.algorithms import PPO
 
 from trainer.rl.command import train_command
-from trainer.rl.config import LagrangianPPOConfig
+from trainer.rl.config import TrainingConfig
 from trainer.rl.constraints import CONSTRAINT_NAMES
 from trainer.rl.policy import Policy
 from trainer.rl.result import ProgressFn, TrainResult, seed_everything
@@ -28,7 +28,7 @@ from trainer.rl.vec_env import OBS_GROUPS, ConstrainedVecEnv
 from trainer.sim.env import QuadrupedEnv
 
 
-def _rsl_cfg(cfg: LagrangianPPOConfig) -> dict:
+def _rsl_cfg(cfg: TrainingConfig) -> dict:
     model = {
         "class_name": "MLPModel",
         "hidden_dims": list(cfg.hidden_dims),
@@ -62,7 +62,7 @@ def _rsl_cfg(cfg: LagrangianPPOConfig) -> dict:
 
 
 def train_policy(
-    cfg: LagrangianPPOConfig,
+    cfg: TrainingConfig,
     reward_fn: RewardFn,
     seed: int,
     progress: ProgressFn | None = None,
@@ -84,7 +84,7 @@ def train_policy(
 
 
 def _train_ppo(
-    cfg: LagrangianPPOConfig,
+    cfg: TrainingConfig,
     reward_fn: RewardFn,
     seed: int,
     progress: ProgressFn | None,

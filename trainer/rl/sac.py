@@ -21,7 +21,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from trainer.rl.config import LagrangianPPOConfig
+from trainer.rl.config import TrainingConfig
 from trainer.rl.constraints import CONSTRAINTS, LagrangeMultipliers, step_costs
 from trainer.rl.policy import Policy
 from trainer.sim.env import QuadrupedEnv
@@ -156,20 +156,22 @@ class ReplayBuffer:
 
 
 class SACAgent:
-    def __init__(self, ppo: LagrangianPPOConfig, cfg: SACConfig, seed: int) -> None:
-        self.ppo, self.cfg, self.seed = ppo, cfg, seed
+    def __init__(self, training: TrainingConfig, cfg: SACConfig, seed: int) -> None:
+        self.training, self.cfg, self.seed = training, cfg, seed
         torch.manual_seed(seed)
         self.rng = np.random.default_rng(seed)
-        self.env = QuadrupedEnv(cfg.num_envs, ppo.action_space, ppo.episode_length, seed=seed, nthread=ppo.nthread)
+        self.env = QuadrupedEnv(
+            cfg.num_envs, training.action_space, training.episode_length, seed=seed, nthread=training.nthread
+        )
         n_obs, n_act = self.env.num_obs, self.env.num_actions
         self.actor = _Actor(n_obs, n_act, cfg.hidden_dims)
         # Start at the controller's nominal gait with the PPO presets' per-dimension noise: uniformly random
         # gait commands (SAC's usual start) make most pre-training episodes fall (docs/benchmarks.md, evidence
         # behind the code's defaults).
-        self.exploration = ppo.init_std * self.env.exploration
+        self.exploration = training.init_std * self.env.exploration
         with torch.no_grad():
             last = self.actor.net[-1]
-            last.weight.mul_(ppo.init_output_scale)
+            last.weight.mul_(training.init_output_scale)
             last.bias.zero_()
             last.bias[n_act:] = torch.log(torch.as_tensor(self.exploration, dtype=torch.float32))
         self.critics = nn.ModuleList(_mlp(n_obs + n_act, cfg.hidden_dims, 1) for _ in range(2))
@@ -182,7 +184,7 @@ class SACAgent:
         self.opt_alpha = torch.optim.Adam([self.log_alpha], lr=cfg.learning_rate)
         self.buffer = ReplayBuffer(cfg.replay_capacity, n_obs, n_act)
         self.multipliers = LagrangeMultipliers(
-            len(CONSTRAINTS), ppo.cost_limit, ppo.lambda_lr, ppo.lambda_init, ppo.lambda_max
+            len(CONSTRAINTS), training.cost_limit, training.lambda_lr, training.lambda_init, training.lambda_max
         )
         self.obs = self.env.reset()
         self.batch_steps = 0
@@ -239,8 +241,8 @@ class SACAgent:
         if reward_fn is None:
             r = self._entropy_reward(batch["next_obs"])
         else:
-            r = scale * reward_fn(batch["features"].astype(np.float64)) + self.ppo.alive_bonus
-        r = np.where(batch["fell"], r - self.ppo.fall_penalty, r)
+            r = scale * reward_fn(batch["features"].astype(np.float64)) + self.training.alive_bonus
+        r = np.where(batch["fell"], r - self.training.fall_penalty, r)
         return self.multipliers.penalise(r, batch["costs"].astype(np.float64))
 
     def _update(self, reward_fn: StepRewardFn | None, scale: float) -> None:
@@ -309,7 +311,7 @@ class SACAgent:
             std = self.actor(obs)[1].exp().mean(0)
         meta = {
             "algorithm": "sac",
-            "config": self.ppo.to_dict(),
+            "config": self.training.to_dict(),
             "sac": self.cfg.to_dict(),
             "seed": self.seed,
             "num_obs": self.env.num_obs,

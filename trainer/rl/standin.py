@@ -11,7 +11,7 @@ from pathlib import Path
 from trainer.features.tasks import Task
 from trainer.preference.commands import feature_commands
 from trainer.render.video import render_clip
-from trainer.rl.config import LagrangianPPOConfig
+from trainer.rl.config import TrainingConfig
 from trainer.rl.evaluate import Rollout, generate_trajectories
 from trainer.rl.policy import Policy
 from trainer.rl.result import ProgressFn, TrainResult
@@ -20,7 +20,7 @@ from trainer.rl.runner import train_policy
 
 
 def train_standin(
-    cfg: LagrangianPPOConfig, task: Task, seed: int, progress: ProgressFn | None = None, reward: str | None = None
+    cfg: TrainingConfig, task: Task, seed: int, progress: ProgressFn | None = None, reward: str | None = None
 ) -> TrainResult:
     """A policy trained from scratch on the stand-in reward ``reward`` ("episode" or "step"; default the
     learner's perfect one), the command search moving only the commands of the task's features."""
@@ -30,7 +30,7 @@ def train_standin(
 
 def render_episode(
     policy: Policy,
-    cfg: LagrangianPPOConfig,
+    cfg: TrainingConfig,
     path: Path,
     seed: int,
     episode_length: int | None = None,

@@ -7,7 +7,7 @@ import torch
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
-from trainer.rl.config import LagrangianPPOConfig
+from trainer.rl.config import TrainingConfig
 from trainer.rl.constraints import CONSTRAINTS, LagrangeMultipliers, step_costs
 from trainer.rl.rewards import RewardFn
 from trainer.sim.env import QuadrupedEnv, StepBatch
@@ -19,7 +19,7 @@ OBS_GROUPS = {"actor": ["policy"], "critic": ["policy", "privileged"]}
 class ConstrainedVecEnv(VecEnv):
     """Steps the quadrupeds, scores each step with the caller's reward and charges the constraint costs."""
 
-    def __init__(self, env: QuadrupedEnv, reward_fn: RewardFn, cfg: LagrangianPPOConfig) -> None:
+    def __init__(self, env: QuadrupedEnv, reward_fn: RewardFn, cfg: TrainingConfig) -> None:
         self.env = env
         self.reward_fn = reward_fn
         self.train_cfg = cfg

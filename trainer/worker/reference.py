@@ -32,14 +32,14 @@ def ensure_reference(db: Database, files: ExperimentMedia, cfg: ExperimentConfig
     if has_reference(db, files.experiment_id):
         return
     reporter.report(Phase.TRAINING_REFERENCE, 0.0, force=True)
-    ppo = get_preset(cfg.preset, nthread=cfg.nthread)
+    training = get_preset(cfg.preset, nthread=cfg.nthread)
 
     def on_step(j: int, total: int, _stats: dict) -> None:
         reporter.report(Phase.TRAINING_REFERENCE, j / total)
 
     seed = cfg.seed + REFERENCE_SEED_OFFSET
-    result = train_standin(ppo, get_task(cfg.task), seed, on_step)
-    rollout = render_episode(result.policy, ppo, files.reference_clip, seed, size=CLIP_SIZE)
+    result = train_standin(training, get_task(cfg.task), seed, on_step)
+    rollout = render_episode(result.policy, training, files.reference_clip, seed, size=CLIP_SIZE)
     result.policy.save(files.reference_checkpoint)
     save_bank(files.reference_bank, rollout)
     with db.session() as s:
