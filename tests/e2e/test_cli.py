@@ -120,7 +120,7 @@ def test_report_over_logs_alone_needs_no_training_stack(tmp_path):
     # A committed run keeps only its logs (no policies/): its figures and table must come without torch or MuJoCo,
     # and the landscape, which needs the trajectory banks to refit R_H, is skipped out loud.
     run = tmp_path / "runs" / "dapper_medium_s0"
-    shutil.copytree(Path(__file__).parents[1] / "docs" / "results" / "ties" / "logs" / "dapper_medium_s0", run)
+    shutil.copytree(Path(__file__).parents[2] / "docs" / "results" / "ties" / "logs" / "dapper_medium_s0", run)
     out = tmp_path / "report"
     code = (
         "import sys\n"

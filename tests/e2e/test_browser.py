@@ -15,7 +15,7 @@ from live_platform import AUTH, TOKEN
 
 playwright_api = pytest.importorskip("playwright.sync_api")
 
-SHOTS = Path(__file__).parent / "screenshots"
+SHOTS = Path(__file__).parents[1] / "screenshots"
 CHROMIUM_ARGS = [
     "--no-sandbox",
     "--disable-gpu",

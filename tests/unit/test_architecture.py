@@ -6,7 +6,7 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 PACKAGES = ("trainer", "server", "labeling_ui")
 MAX_FILE_LINES = 400
 MAX_CLASS_LINES = 200

@@ -32,7 +32,7 @@ from trainer.store.models import PolicyRow, experiment_row
 from trainer.store.settings import Settings
 from trainer.viewer import STEP_DT, RobotScene, load_replay, serve
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")

@@ -22,7 +22,7 @@ import httpx
 import pytest
 from live_platform import AUTH, TOKEN, free_port
 
-CHECKOUT = Path(__file__).resolve().parents[1]
+CHECKOUT = Path(__file__).resolve().parents[2]
 PACKAGES = ("trainer", "server", "labeling_ui")
 MIGRATIONS = "trainer/store/migrations"
 NOT_SOURCE = shutil.ignore_patterns(
