@@ -1,4 +1,4 @@
-"""dapper trainer: MuJoCo quadruped, gait features, Lagrangian PPO, rendering. Never imports server/.
+"""dapper trainer: MuJoCo quadruped, gait features, the learners, the DAPPER loop, rendering. Never imports server/.
 
 Two process settings are chosen here, before MuJoCo and torch load, unless the caller chose otherwise:
 

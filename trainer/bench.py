@@ -21,8 +21,8 @@ from trainer.sim.env import QuadrupedEnv
 from trainer.sim.gait import N_COMMANDS
 
 LIBRARIES = ("mujoco", "torch", "numpy", "rsl-rl-lib")
-"""Whose floating point a policy's course depends on: the same seed and code trained posture seed 0 to d_pref
-0.025 on 2026-12-13 and to 0.060 on the install of 2026-12-15 (docs/benchmarks.md)."""
+"""Whose floating point a policy's course depends on: the same seed and code trained differently on two installs
+(docs/benchmarks.md, reproducibility), so every benchmark records their versions."""
 
 
 def raw_rollout_rate(cfg: TrainingConfig, seconds: float = 6.0) -> tuple[float, float]:

@@ -24,6 +24,7 @@ from sqlalchemy import select
 
 from trainer.sim.env import MODEL_PATH
 from trainer.store.db import Database
+from trainer.store.media import MediaLayout
 from trainer.store.models import ExperimentRow, PolicyRow
 from trainer.store.settings import Settings
 
@@ -96,7 +97,7 @@ def load_replay(settings: Settings, experiment_id: int, policy_id: int, episode:
                 "features": dict(row.features or {}),
                 "d_pref": row.d_pref,
             }
-            bank = (settings.media / row.checkpoint).with_suffix(".npz")
+            bank = MediaLayout(settings.media).path(row.checkpoint).with_suffix(".npz")
     finally:
         db.dispose()
     if not bank.is_file():
