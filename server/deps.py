@@ -6,7 +6,7 @@ import secrets
 from collections.abc import Iterator
 from typing import Annotated
 
-from fastapi import Depends, Header, HTTPException, Request
+from fastapi import Depends, Header, HTTPException, Path, Request
 from sqlalchemy.orm import Session
 
 from trainer.store.db import Database
@@ -37,6 +37,13 @@ def require_token(request: Request, authorization: Annotated[str | None, Header(
             headers={"WWW-Authenticate": "Bearer"},
         )
 
+
+ROW_ID_MAX = 2**63 - 1
+"""The largest id a row can have (SQLite's integer, PostgreSQL's bigint): a larger one names no row, and turning it
+into a database parameter overflowed into a 500."""
+ExperimentId = Annotated[int, Path(ge=1, le=ROW_ID_MAX, description="an experiment's id")]
+QueryId = Annotated[int, Path(ge=1, le=ROW_ID_MAX, description="a query's id")]
+PolicyId = Annotated[int, Path(ge=1, le=ROW_ID_MAX, description="a policy's id (the REST API's policy listing)")]
 
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 SessionDep = Annotated[Session, Depends(get_session)]

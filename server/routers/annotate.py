@@ -9,7 +9,7 @@ from fastapi import APIRouter, HTTPException, Query, Request, Response
 from fastapi.responses import StreamingResponse
 from sqlalchemy import func, select
 
-from server.deps import DatabaseDep, SessionDep, SettingsDep, get_experiment
+from server.deps import DatabaseDep, ExperimentId, QueryId, SessionDep, SettingsDep, get_experiment
 from server.live import event_stream, progress_payload
 from server.routers.media import media_url
 from server.schemas import LabelIn, LabelOut, NextQuery, ReleaseIn
@@ -80,7 +80,7 @@ def answered(session, experiment_id: int, iteration: int | None = None) -> int:
     responses={204: {"description": "nothing is waiting for an answer now"}},
 )
 def next_query(
-    experiment_id: int,
+    experiment_id: ExperimentId,
     session: SessionDep,
     settings: SettingsDep,
     annotator: str = Query(min_length=1, max_length=100),
@@ -120,7 +120,7 @@ def _query_experiment(session, query_id: int, code: str | None) -> QueryRow:
 
 
 @router.post("/queries/{query_id}/label", response_model=LabelOut, status_code=201)
-def label(query_id: int, body: LabelIn, session: SessionDep, response: Response) -> LabelOut:
+def label(query_id: QueryId, body: LabelIn, session: SessionDep, response: Response) -> LabelOut:
     _query_experiment(session, query_id, body.code)
     result = submit_label(session, query_id, body.annotator, body.choice)
     if not result.created:
@@ -138,7 +138,7 @@ def label(query_id: int, body: LabelIn, session: SessionDep, response: Response)
 
 @router.delete("/queries/{query_id}/label")
 def undo(
-    query_id: int,
+    query_id: QueryId,
     session: SessionDep,
     settings: SettingsDep,
     annotator: str = Query(min_length=1, max_length=100),
@@ -150,7 +150,7 @@ def undo(
 
 
 @router.post("/queries/{query_id}/release")
-def release(query_id: int, body: ReleaseIn, session: SessionDep) -> dict:
+def release(query_id: QueryId, body: ReleaseIn, session: SessionDep) -> dict:
     """Hand a leased query back now; the label page sends this when its tab is closed or left."""
     query = session.get(QueryRow, query_id)
     if query is None:
@@ -179,14 +179,14 @@ def annotation_state(session, experiment: ExperimentRow, now: datetime | None = 
 
 
 @router.get("/experiments/{experiment_id}/annotation")
-def annotation(experiment_id: int, session: SessionDep, code: str | None = None) -> dict:
+def annotation(experiment_id: ExperimentId, session: SessionDep, code: str | None = None) -> dict:
     """The state an annotator's page needs; answers in every experiment status, unlike queries/next."""
     return annotation_state(session, visible_experiment(session, experiment_id, code))
 
 
 @router.get("/experiments/{experiment_id}/annotation/events")
 def annotation_events(
-    experiment_id: int, request: Request, db: DatabaseDep, code: str | None = None
+    experiment_id: ExperimentId, request: Request, db: DatabaseDep, code: str | None = None
 ) -> StreamingResponse:
     """Server-sent events of the annotation state whenever it changes: the waiting screen's live feed."""
     with db.session() as s:

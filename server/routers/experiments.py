@@ -10,7 +10,7 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse, StreamingResponse
 from sqlalchemy import case, func, select
 
-from server.deps import DatabaseDep, Researcher, SessionDep, SettingsDep, get_experiment
+from server.deps import DatabaseDep, ExperimentId, PolicyId, Researcher, SessionDep, SettingsDep, get_experiment
 from server.live import event_stream, progress_payload
 from server.routers.media import media_url
 from server.schemas import ExperimentAction, ExperimentCreate, ExperimentOut, PolicyOut, QueryOut
@@ -92,12 +92,12 @@ def list_experiments(session: SessionDep) -> list[ExperimentOut]:
 
 
 @router.get("/{experiment_id}", response_model=ExperimentOut)
-def read_experiment(experiment_id: int, session: SessionDep) -> ExperimentOut:
+def read_experiment(experiment_id: ExperimentId, session: SessionDep) -> ExperimentOut:
     return _out(session, get_experiment(session, experiment_id))
 
 
 @router.post("/{experiment_id}/{action}", response_model=ExperimentOut)
-def control_experiment(experiment_id: int, action: ExperimentAction, session: SessionDep) -> ExperimentOut:
+def control_experiment(experiment_id: ExperimentId, action: ExperimentAction, session: SessionDep) -> ExperimentOut:
     experiment = get_experiment(session, experiment_id)
     allowed, target = TRANSITIONS[action]
     if experiment.status not in allowed:
@@ -108,12 +108,12 @@ def control_experiment(experiment_id: int, action: ExperimentAction, session: Se
 
 
 @router.get("/{experiment_id}/iterations")
-def list_iterations(experiment_id: int, session: SessionDep) -> list[dict]:
+def list_iterations(experiment_id: ExperimentId, session: SessionDep) -> list[dict]:
     return [it.metrics for it in get_experiment(session, experiment_id).iterations]
 
 
 @router.get("/{experiment_id}/policies", response_model=list[PolicyOut])
-def list_policies(experiment_id: int, session: SessionDep) -> list[PolicyOut]:
+def list_policies(experiment_id: ExperimentId, session: SessionDep) -> list[PolicyOut]:
     get_experiment(session, experiment_id)
     rows = session.scalars(select(PolicyRow).where(PolicyRow.experiment_id == experiment_id).order_by(PolicyRow.id))
     out = []
@@ -125,7 +125,7 @@ def list_policies(experiment_id: int, session: SessionDep) -> list[PolicyOut]:
 
 
 @router.get("/{experiment_id}/policies/{policy_id}/checkpoint")
-def download_checkpoint(experiment_id: int, policy_id: int, session: SessionDep, settings: SettingsDep):
+def download_checkpoint(experiment_id: ExperimentId, policy_id: PolicyId, session: SessionDep, settings: SettingsDep):
     policy = session.get(PolicyRow, policy_id)
     if policy is None or policy.experiment_id != experiment_id:
         raise HTTPException(404, f"no policy {policy_id} in experiment {experiment_id}")
@@ -170,7 +170,7 @@ def _queries(session, experiment_id: int, status: str | None) -> Iterator[QueryO
 
 
 @router.get("/{experiment_id}/queries", response_model=list[QueryOut])
-def list_queries(experiment_id: int, session: SessionDep, status: str | None = Query(None)) -> list[QueryOut]:
+def list_queries(experiment_id: ExperimentId, session: SessionDep, status: str | None = Query(None)) -> list[QueryOut]:
     get_experiment(session, experiment_id)
     if status is not None and status not in QUERY_STATUSES:
         raise HTTPException(422, f"status must be one of: {', '.join(QUERY_STATUSES)}; got {status!r}")
@@ -178,7 +178,7 @@ def list_queries(experiment_id: int, session: SessionDep, status: str | None = Q
 
 
 @router.get("/{experiment_id}/export")
-def export(experiment_id: int, session: SessionDep) -> StreamingResponse:
+def export(experiment_id: ExperimentId, session: SessionDep) -> StreamingResponse:
     """Every query with its label and both sides' features, one JSON object per line."""
     experiment = get_experiment(session, experiment_id)
     lines = [q.model_dump_json() + "\n" for q in _queries(session, experiment_id, None)]
@@ -191,12 +191,12 @@ def export(experiment_id: int, session: SessionDep) -> StreamingResponse:
 
 
 @router.get("/{experiment_id}/progress")
-def progress(experiment_id: int, session: SessionDep) -> dict:
+def progress(experiment_id: ExperimentId, session: SessionDep) -> dict:
     return progress_payload(get_experiment(session, experiment_id))
 
 
 @router.get("/{experiment_id}/events")
-def events(experiment_id: int, request: Request, db: DatabaseDep) -> StreamingResponse:
+def events(experiment_id: ExperimentId, request: Request, db: DatabaseDep) -> StreamingResponse:
     """Server-sent events: the progress object whenever it changes (checked every second)."""
     with db.session() as s:
         get_experiment(s, experiment_id)
@@ -226,7 +226,9 @@ def _set_reference(session, experiment_id: int, path: str, policy_id: int | None
         "requestBody": {"content": {"video/webm": {"schema": {"type": "string", "format": "binary"}}}, "required": True}
     },
 )
-async def upload_reference(experiment_id: int, request: Request, db: DatabaseDep, settings: SettingsDep) -> dict:
+async def upload_reference(
+    experiment_id: ExperimentId, request: Request, db: DatabaseDep, settings: SettingsDep
+) -> dict:
     """Upload the reference clip shown above the candidates (a WebM file as the request body)."""
     await run_in_threadpool(_check_experiment, db, experiment_id)  # never the DB lock on the event loop
     if request.headers.get("content-type", "").split(";")[0].strip() != "video/webm":
@@ -248,7 +250,7 @@ async def upload_reference(experiment_id: int, request: Request, db: DatabaseDep
 
 
 @router.post("/{experiment_id}/reference/{policy_id}")
-def pick_reference(experiment_id: int, policy_id: int, session: SessionDep) -> dict:
+def pick_reference(experiment_id: ExperimentId, policy_id: PolicyId, session: SessionDep) -> dict:
     """Use an archived policy as the reference: one of its clips that the worker has rendered."""
     get_experiment(session, experiment_id)
     policy = session.get(PolicyRow, policy_id)

@@ -10,7 +10,7 @@ from fastapi.responses import HTMLResponse, RedirectResponse
 from fastapi.templating import Jinja2Templates
 
 from labeling_ui import TEMPLATES
-from server.deps import SessionDep
+from server.deps import ExperimentId, SessionDep
 from trainer.annotators import ANNOTATOR_KINDS
 from trainer.annotators.simulated import THRESHOLDS
 from trainer.features.tasks import FEATURES, TASKS
@@ -38,7 +38,7 @@ def root() -> RedirectResponse:
 
 
 @router.get("/label/{experiment_id}", response_class=HTMLResponse)
-def label_page(request: Request, experiment_id: int, session: SessionDep) -> HTMLResponse:
+def label_page(request: Request, experiment_id: ExperimentId, session: SessionDep) -> HTMLResponse:
     if session.get(ExperimentRow, experiment_id) is None:
         return templates.TemplateResponse(
             request,
@@ -71,7 +71,7 @@ def new_experiment_page(request: Request) -> HTMLResponse:
 
 
 @router.get("/experiments/{experiment_id}", response_class=HTMLResponse)
-def dashboard_page(request: Request, experiment_id: int) -> HTMLResponse:
+def dashboard_page(request: Request, experiment_id: ExperimentId) -> HTMLResponse:
     return templates.TemplateResponse(
         request, "dashboard.html", {"experiment_id": experiment_id, "catalogue": catalogue()}
     )

@@ -66,6 +66,31 @@ def test_bad_experiments_are_422_with_a_message(client, body, message):
     assert r.status_code == 422 and message in r.json()["detail"]
 
 
+BEYOND_64_BITS = 8313050891754043080704
+
+
+@pytest.mark.parametrize(
+    ("method", "url"),
+    [
+        ("GET", f"/api/v1/experiments/{BEYOND_64_BITS}/export"),
+        ("GET", f"/api/v1/experiments/{BEYOND_64_BITS}/policies"),
+        ("GET", f"/api/v1/experiments/1/policies/{BEYOND_64_BITS}/checkpoint"),
+        ("POST", f"/api/v1/experiments/1/reference/{BEYOND_64_BITS}"),
+        ("GET", f"/api/v1/experiments/{BEYOND_64_BITS}/queries/next?annotator=eve"),
+        ("POST", f"/api/v1/queries/{BEYOND_64_BITS}/label"),
+        ("GET", f"/label/{BEYOND_64_BITS}"),
+        ("GET", "/api/v1/experiments/0"),
+        ("GET", "/api/v1/experiments/-3"),
+    ],
+)
+def test_ids_outside_the_rows_range_are_refused_not_500(client, method, url):
+    """Ids beyond 64 bits overflowed the database driver (a fuzzer found four such 500s)."""
+    create(client)
+    r = client.request(method, url, headers=AUTH, json={"annotator": "eve", "choice": "left"})
+    assert r.status_code == 422, r.text
+    assert "_id" in r.json()["detail"]
+
+
 def test_experiment_lifecycle(client):
     e = create(client, name="study 1")
     assert e["status"] == "created" and e["threshold"] == 0.3 and e["metrics"]["labels"] == 0
