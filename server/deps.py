@@ -6,7 +6,8 @@ import secrets
 from collections.abc import Iterator
 from typing import Annotated
 
-from fastapi import Depends, Header, HTTPException, Path, Request
+from fastapi import Depends, HTTPException, Path, Request
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from sqlalchemy.orm import Session
 
 from trainer.store.db import Database
@@ -27,10 +28,19 @@ def get_session(db: Annotated[Database, Depends(get_db)]) -> Iterator[Session]:
         yield session
 
 
-def require_token(request: Request, authorization: Annotated[str | None, Header()] = None) -> None:
+BEARER = HTTPBearer(
+    auto_error=False,
+    scheme_name="researcher token",
+    description="DAPPER_API_TOKEN (printed by `dapper serve` on first start and kept in the data folder)",
+)
+"""The researcher's token as OpenAPI's bearer scheme, so that /docs has an Authorize button that works."""
+
+
+def require_token(
+    request: Request, credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(BEARER)] = None
+) -> None:
     expected = request.app.state.token
-    scheme, _, token = (authorization or "").partition(" ")
-    if scheme.lower() != "bearer" or not secrets.compare_digest(token.strip(), expected):
+    if credentials is None or not secrets.compare_digest(credentials.credentials.strip(), expected):
         raise HTTPException(
             401,
             "missing or wrong token: send 'Authorization: Bearer <DAPPER_API_TOKEN>'",

@@ -42,6 +42,16 @@ def test_health_and_openapi(client):
     assert "/api/v1/experiments" in client.get("/openapi.json").json()["paths"]
 
 
+def test_the_openapi_spec_declares_the_bearer_token_so_docs_can_authorize(client):
+    spec = client.get("/openapi.json").json()
+    ((name, scheme),) = spec["components"]["securitySchemes"].items()
+    assert (scheme["type"], scheme["scheme"]) == ("http", "bearer") and "DAPPER_API_TOKEN" in scheme["description"]
+    assert spec["paths"]["/api/v1/experiments"]["get"]["security"] == [{name: []}]
+    assert "security" not in spec["paths"]["/api/v1/experiments/{experiment_id}/queries/next"]["get"]
+    # What Swagger UI sends after Authorize is what the researcher endpoints accept.
+    assert client.get("/api/v1/experiments", headers={"Authorization": f"bearer {TOKEN}"}).status_code == 200
+
+
 @pytest.mark.parametrize("headers", [{}, {"Authorization": "Bearer nope"}, {"Authorization": TOKEN}])
 def test_researcher_endpoints_need_the_token(client, headers):
     r = client.get("/api/v1/experiments", headers=headers)
