@@ -116,6 +116,18 @@ def test_experiment_lifecycle(client):
     assert client.get(f"/api/v1/experiments/{e['id']}/progress", headers=AUTH).json()["status"] == "stopped"
 
 
+def test_every_timestamp_comes_back_in_utc_with_its_zone(client):
+    """SQLite keeps no zone: times read back from it came without their Z after the first request."""
+    e = create(client)
+    client.post(f"/api/v1/experiments/{e['id']}/start", headers=AUTH)
+    again = client.get(f"/api/v1/experiments/{e['id']}", headers=AUTH).json()
+    add_queries(client, e["id"], 1)
+    leased = client.get(f"/api/v1/experiments/{e['id']}/queries/next", params={"annotator": "eve"}).json()
+    stamps = [e["created_at"], again["created_at"], again["updated_at"], leased["lease_expires_at"]]
+    assert all(t.endswith("Z") for t in stamps), stamps
+    assert again["created_at"] == e["created_at"]
+
+
 def test_the_batch_between_seeds_counts_the_seed_queries(client):
     e = create(client, queries_per_iteration=2, seed_queries=3)
     add_queries(client, e["id"], 1, iteration=0)  # the worker is still rendering the other two

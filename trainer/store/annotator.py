@@ -13,7 +13,7 @@ from trainer.features.extractor import policy_features
 from trainer.features.tasks import named
 from trainer.store.db import Database
 from trainer.store.media import ExperimentMedia
-from trainer.store.models import ClipRow, LabelRow, PolicyRow, QueryRow, as_utc, utcnow
+from trainer.store.models import ClipRow, LabelRow, PolicyRow, QueryRow, utcnow
 
 
 class DatabaseAnnotator:
@@ -126,7 +126,7 @@ class DatabaseAnnotator:
             ).all()
             if len(rows) < len(self._outstanding) or any(label is None for _, label in rows):
                 return {}
-            newest = as_utc(max(label.created_at for _, label in rows))
+            newest = max(label.created_at for _, label in rows)
             if utcnow() - newest < timedelta(seconds=self.undo_grace_s):
                 return {}
             for query, _ in rows:

@@ -16,7 +16,7 @@ from sqlalchemy.orm import Session
 
 from trainer.store.choices import CHOICES, canonical_label
 from trainer.store.errors import Conflict, Forbidden, InvalidInput, NotFound
-from trainer.store.models import AnnotatorRow, LabelRow, QueryRow, as_utc, utcnow
+from trainer.store.models import AnnotatorRow, LabelRow, QueryRow, utcnow
 
 
 def get_annotator(session: Session, name: str) -> AnnotatorRow:
@@ -55,7 +55,7 @@ def lease_next_query(
         )
         .order_by(QueryRow.id)
     )
-    if mine is not None and as_utc(mine.lease_expires_at) > now:
+    if mine is not None and mine.lease_expires_at > now:
         mine.lease_expires_at = now + timedelta(seconds=lease_seconds)
         return mine
     free = session.scalar(
@@ -106,7 +106,7 @@ def submit_label(
         raise Conflict(f"query {query_id} already has a different answer")
     if query.status != "leased" or query.leased_to != annotator.id:
         raise Conflict(f"query {query_id} is not leased to {annotator.name!r}; ask for the next query first")
-    leased_at = as_utc(query.leased_at)
+    leased_at = query.leased_at
     label = LabelRow(
         query_id=query.id,
         annotator_id=annotator.id,

@@ -9,17 +9,31 @@ from __future__ import annotations
 
 from datetime import UTC, datetime
 
-from sqlalchemy import JSON, Boolean, DateTime, Float, ForeignKey, Integer, String, UniqueConstraint
+from sqlalchemy import JSON, Boolean, DateTime, Dialect, Float, ForeignKey, Integer, String, UniqueConstraint
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
+from sqlalchemy.types import TypeDecorator
 
 
 def utcnow() -> datetime:
     return datetime.now(UTC)
 
 
-def as_utc(t: datetime | None) -> datetime | None:
-    """SQLite hands datetimes back without their zone; every stored time is UTC."""
-    return t if t is None or t.tzinfo else t.replace(tzinfo=UTC)
+class UTCDateTime(TypeDecorator):
+    """A timestamp stored in UTC and read back in UTC with its zone on every database: SQLite keeps no zone, so
+    its rows came back naive and the API printed them without their ``Z``."""
+
+    impl = DateTime(timezone=True)
+    cache_ok = True
+
+    def process_bind_param(self, value: datetime | None, dialect: Dialect) -> datetime | None:
+        if value is not None and value.tzinfo is None:
+            raise ValueError(f"a naive timestamp {value} would be stored without its zone; use utcnow()")
+        return None if value is None else value.astimezone(UTC)
+
+    def process_result_value(self, value: datetime | None, dialect: Dialect) -> datetime | None:
+        if value is None:
+            return None
+        return value.replace(tzinfo=UTC) if value.tzinfo is None else value.astimezone(UTC)
 
 
 class Base(DeclarativeBase):
@@ -55,9 +69,9 @@ class ExperimentRow(Base):
     message: Mapped[str | None] = mapped_column(String(2000), nullable=True)
     worker: Mapped[str | None] = mapped_column(String(200), nullable=True)
     """Id of the worker process that holds the experiment; None when no worker does."""
-    heartbeat_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
-    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
-    updated_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow, onupdate=utcnow)
+    heartbeat_at: Mapped[datetime | None] = mapped_column(UTCDateTime(), nullable=True)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
+    updated_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow, onupdate=utcnow)
 
     iterations: Mapped[list[IterationRow]] = relationship(back_populates="experiment", order_by="IterationRow.index")
 
@@ -71,7 +85,7 @@ class IterationRow(Base):
     index: Mapped[int] = mapped_column(Integer)
     metrics: Mapped[dict] = mapped_column(JSON)
     """The iteration's line of ``iterations.jsonl``."""
-    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
 
     experiment: Mapped[ExperimentRow] = relationship(back_populates="iterations")
 
@@ -90,7 +104,7 @@ class PolicyRow(Base):
     """Path relative to the media folder."""
     features: Mapped[dict] = mapped_column(JSON)
     d_pref: Mapped[float | None] = mapped_column(Float, nullable=True)
-    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
 
 
 class ClipRow(Base):
@@ -104,7 +118,7 @@ class ClipRow(Base):
     """candidate, or reference (one per experiment)."""
     path: Mapped[str] = mapped_column(String(500))
     """Relative to the media folder."""
-    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
 
 
 class AnnotatorRow(Base):
@@ -112,7 +126,7 @@ class AnnotatorRow(Base):
 
     id: Mapped[int] = mapped_column(primary_key=True)
     name: Mapped[str] = mapped_column(String(100), unique=True)
-    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
 
 
 class QueryRow(Base):
@@ -137,9 +151,9 @@ class QueryRow(Base):
     closed: Mapped[bool] = mapped_column(Boolean, default=False)
     """Set when the worker has taken the batch's labels; from then on they cannot be undone."""
     leased_to: Mapped[int | None] = mapped_column(ForeignKey("annotators.id"), nullable=True)
-    lease_expires_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
-    leased_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
-    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    lease_expires_at: Mapped[datetime | None] = mapped_column(UTCDateTime(), nullable=True)
+    leased_at: Mapped[datetime | None] = mapped_column(UTCDateTime(), nullable=True)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
 
     label: Mapped[LabelRow | None] = relationship(back_populates="query", uselist=False)
 
@@ -157,7 +171,7 @@ class LabelRow(Base):
     left_is_x: Mapped[bool] = mapped_column(Boolean)
     response_ms: Mapped[int | None] = mapped_column(Integer, nullable=True)
     """From the lease (the clips being served) to the answer."""
-    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
 
     query: Mapped[QueryRow] = relationship(back_populates="label")
 
