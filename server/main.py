@@ -12,7 +12,7 @@ from fastapi.staticfiles import StaticFiles
 
 from labeling_ui import STATIC
 from server.auth import ensure_token
-from server.routers import annotate, experiments, media, pages
+from server.routers import annotate, experiments, export, media, pages
 from trainer.store.db import Database
 from trainer.store.errors import Conflict, Forbidden, InvalidInput, NotFound, StoreError
 from trainer.store.settings import Settings
@@ -77,6 +77,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         return {"status": "ok"}
 
     app.include_router(experiments.router)
+    app.include_router(export.router)
     app.include_router(annotate.router)
     app.include_router(media.router)
     app.include_router(pages.router)

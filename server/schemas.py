@@ -81,6 +81,31 @@ class QueryOut(BaseModel):
     clip_i_url: str | None = None
 
 
+class LabelRecord(BaseModel):
+    """One label as a dataset row: what was shown (both sides, which one on the left), what was answered, by whom
+    and when. The experiment's configuration is at ``GET /api/v1/experiments/{id}``."""
+
+    experiment_id: int
+    query_id: int
+    iteration: int
+    policy_x: str
+    episode_x: int
+    policy_i: str
+    episode_i: int
+    left_is_x: bool
+    """Whether x (the partner) was the left clip."""
+    features_x: dict[str, float | None]
+    features_i: dict[str, float | None]
+    y: float
+    """P(x preferred over i): 1 x, 0 i, 0.5 can't decide."""
+    choice: str
+    annotator: str
+    shown_at: datetime | None
+    """When the clips were last handed to the annotator (UTC)."""
+    answered_at: datetime
+    response_ms: int | None
+
+
 class NextQuery(BaseModel):
     query_id: int
     iteration: int

@@ -221,7 +221,7 @@
     });
   }
   $("export").addEventListener("click", () =>
-    dapper.download(`${api}/export`, `experiment_${EID}.jsonl`).catch(showError),
+    dapper.download(`${api}/export`, `experiment_${EID}_labels.jsonl`).catch(showError),
   );
 
   $("view-url").href = `${location.protocol}//${location.hostname}:8080/`;

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from collections.abc import Iterator
 
 from fastapi import APIRouter, HTTPException, Query, Request
@@ -175,19 +174,6 @@ def list_queries(experiment_id: ExperimentId, session: SessionDep, status: str |
     if status is not None and status not in QUERY_STATUSES:
         raise HTTPException(422, f"status must be one of: {', '.join(QUERY_STATUSES)}; got {status!r}")
     return list(_queries(session, experiment_id, status))
-
-
-@router.get("/{experiment_id}/export")
-def export(experiment_id: ExperimentId, session: SessionDep) -> StreamingResponse:
-    """Every query with its label and both sides' features, one JSON object per line."""
-    experiment = get_experiment(session, experiment_id)
-    lines = [q.model_dump_json() + "\n" for q in _queries(session, experiment_id, None)]
-    header = json.dumps({"experiment": ExperimentOut.model_validate(experiment).model_dump(mode="json")}) + "\n"
-    return StreamingResponse(
-        iter([header, *lines]),
-        media_type="application/x-ndjson",
-        headers={"Content-Disposition": f'attachment; filename="experiment_{experiment_id}.jsonl"'},
-    )
 
 
 @router.get("/{experiment_id}/progress")

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import csv
+import io
+import json
+
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
@@ -171,8 +175,30 @@ def test_labeling_flow(client):
         client.get(f"/api/v1/experiments/{e['id']}/queries", params={"status": "odd"}, headers=AUTH).status_code == 422
     )
     lines = client.get(f"/api/v1/experiments/{e['id']}/export", headers=AUTH).text.splitlines()
-    assert len(lines) == 3 and '"choice":"cant_decide"' in lines[1]
+    assert [json.loads(line)["choice"] for line in lines] == ["cant_decide"]  # one record per label
     assert client.get(f"/api/v1/experiments/{e['id']}", headers=AUTH).json()["metrics"]["labels"] == 1
+
+
+def test_the_export_is_one_record_per_label_as_json_lines_or_csv(client):
+    e = create(client)
+    add_queries(client, e["id"], 3)
+    client.post(f"/api/v1/experiments/{e['id']}/start", headers=AUTH)
+    for annotator, choice in (("ann", "left"), ("bob", "cant_decide")):
+        q = client.get(f"/api/v1/experiments/{e['id']}/queries/next", params={"annotator": annotator}).json()
+        client.post(f"/api/v1/queries/{q['query_id']}/label", json={"choice": choice, "annotator": annotator})
+    url = f"/api/v1/experiments/{e['id']}/export"
+    records = [json.loads(line) for line in client.get(url, headers=AUTH).text.splitlines()]
+    assert [(r["annotator"], r["choice"]) for r in records] == [("ann", "left"), ("bob", "cant_decide")]
+    first = records[0]
+    assert first["y"] == (1.0 if first["left_is_x"] else 0.0) and records[1]["y"] == 0.5
+    assert first["experiment_id"] == e["id"] and first["policy_x"].startswith("seed-")
+    assert first["features_x"]["body_height"] == 45.0 and first["response_ms"] >= 0
+    assert first["shown_at"].endswith("Z") and first["answered_at"].endswith("Z")
+    assert first["shown_at"] <= first["answered_at"]
+    table = list(csv.DictReader(io.StringIO(client.get(url, params={"format": "csv"}, headers=AUTH).text)))
+    assert [row["choice"] for row in table] == ["left", "cant_decide"]
+    assert float(table[0]["x_body_height"]) == 45.0 and table[0]["query_id"] == str(first["query_id"])
+    assert client.get(url, params={"format": "xls"}, headers=AUTH).status_code == 422
 
 
 def test_access_code_and_paused_experiments(client):

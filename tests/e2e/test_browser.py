@@ -216,7 +216,7 @@ def dashboard(platform, browser, eid: int) -> None:
     with pg.expect_download() as download:
         pg.click("#export")
     lines = Path(download.value.path()).read_text().splitlines()
-    assert len(lines) >= 6 and '"annotator":"alice"' in lines[1]
+    assert len(lines) >= 5 and all('"annotator":"alice"' in line for line in lines)  # one record per label
     with pg.expect_download() as download:
         pg.click("#policies tbody tr:last-child button:text('checkpoint')")
     assert Path(download.value.path()).stat().st_size > 1000
