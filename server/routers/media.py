@@ -1,12 +1,16 @@
-"""Clips and other media from the media folder, with HTTP range requests and no way out of the folder."""
+"""Clips and other media from the media folder, with HTTP range requests and no way out of the folder; only the
+clips an annotator watches are served without the researcher token."""
 
 from __future__ import annotations
 
-from fastapi import APIRouter, HTTPException
-from fastapi.responses import FileResponse
+from typing import Annotated
 
-from server.deps import SettingsDep
-from trainer.store.media import MediaLayout
+from fastapi import APIRouter, Depends, HTTPException, Request
+from fastapi.responses import FileResponse
+from fastapi.security import HTTPAuthorizationCredentials
+
+from server.deps import BEARER, SettingsDep, require_token
+from trainer.store.media import PUBLIC, MediaLayout
 
 router = APIRouter(tags=["media"])
 
@@ -19,7 +23,15 @@ def media_url(relative: str) -> str:
 
 
 @router.get("/media/{path:path}")
-def media(path: str, settings: SettingsDep) -> FileResponse:
+def media(
+    path: str,
+    settings: SettingsDep,
+    request: Request,
+    credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(BEARER)] = None,
+) -> FileResponse:
+    """Clips for annotators; anything else in the folder (run logs, archives, checkpoints) for the researcher."""
+    if not PUBLIC.fullmatch(path):
+        require_token(request, credentials)
     target = MediaLayout(settings.media).served(path)
     if target is None or target.suffix not in MEDIA_TYPES:
         raise HTTPException(404, f"no media file {path!r}")

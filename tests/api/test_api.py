@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import re
 
 import numpy as np
 import pytest
@@ -13,6 +14,7 @@ from fastapi.testclient import TestClient
 from server.main import create_app
 from trainer.annotators.base import Query
 from trainer.store.annotator import DatabaseAnnotator
+from trainer.store.media import MediaLayout
 from trainer.store.models import IterationRow
 from trainer.store.settings import Settings
 
@@ -230,14 +232,55 @@ def test_policies_iterations_and_media(client, tmp_path):
     assert {p["key"] for p in policies} == {"seed-00", "it-0001"}
     r = client.get(policies[0]["checkpoint_url"], headers=AUTH)
     assert r.status_code == 404 and "not on disk" in r.json()["detail"]
-    clip = tmp_path / "media" / "experiments" / "1" / "clip.webm"
+    clip = tmp_path / "media" / "experiments" / "1" / "clips" / "0123abcd.webm"
     clip.parent.mkdir(parents=True)
     clip.write_bytes(bytes(range(256)) * 4)
-    r = client.get("/media/experiments/1/clip.webm", headers={"Range": "bytes=10-19"})
+    r = client.get("/media/experiments/1/clips/0123abcd.webm", headers={"Range": "bytes=10-19"})
     assert r.status_code == 206 and r.content == bytes(range(10, 20)) and r.headers["content-type"] == "video/webm"
     (tmp_path / "secret.webm").write_bytes(b"x")
-    for path in ("/media/../secret.webm", "/media/%2e%2e/secret.webm", "/media/experiments/1/none.webm"):
-        assert client.get(path).status_code == 404
+    for path in ("/media/../secret.webm", "/media/%2e%2e/secret.webm", "/media/experiments/1/clips/none.webm"):
+        assert client.get(path, headers=AUTH).status_code == 404
+    # The run folder tells the answer key (every policy's features): the researcher's only.
+    config = tmp_path / "media" / "experiments" / "1" / "run" / "config.json"
+    config.parent.mkdir(parents=True)
+    config.write_text("{}")
+    assert client.get("/media/experiments/1/run/config.json").status_code == 401
+    assert client.get("/media/experiments/1/run/config.json", headers=AUTH).json() == {}
+
+
+def test_an_annotator_cannot_tell_the_sides_apart_from_what_it_can_reach(client, tmp_path):
+    """Clip names, the query, the page state and the media it may fetch say nothing of which side is the new
+    policy, which policies are compared or what their features are."""
+    e = create(client)
+    files = MediaLayout(tmp_path / "media").experiment(e["id"])
+
+    def render(policy: str, episode: int) -> str:
+        path = files.clip(policy, episode)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(b"webm")
+        return files.relative(path)
+
+    f = np.tile([45.0, 0.0, 0.4, 50.0, 50.0, 0.0], (16, 1))
+    queries = [Query(k, 1, f"seed-{k:02d}", 2, "it-0001", k, f, f + 1) for k in range(4)]
+    DatabaseAnnotator(client.app.state.db, e["id"], seed=0, media=files, render=render).request(queries)
+    client.post(f"/api/v1/experiments/{e['id']}/start", headers=AUTH)
+    seen = []
+    for _ in queries:
+        q = client.get(f"/api/v1/experiments/{e['id']}/queries/next", params={"annotator": "eve"})
+        seen.append(q.text)
+        for side in ("left_url", "right_url"):
+            clip = client.get(q.json()[side])
+            assert clip.status_code == 200 and clip.content == b"webm"
+        client.post(f"/api/v1/queries/{q.json()['query_id']}/label", json={"choice": "left", "annotator": "eve"})
+    seen.append(client.get(f"/api/v1/experiments/{e['id']}/annotation").text)
+    seen.append(client.get(f"/label/{e['id']}").text)
+    reachable = "\n".join(seen)
+    for secret in ("seed-", "it-0001", "ep00", "policy", "features", "45.0", "left_is_x", "_x", '_i"'):
+        assert secret not in reachable, secret
+    urls = [json.loads(t)[side] for t in seen[:4] for side in ("left_url", "right_url")]
+    assert all(re.fullmatch(r"/media/experiments/\d+/clips/[0-9a-f]{32}\.webm", u) for u in urls)
+    for private in ("run/config.json", "run/policies/index.json", "clip.key"):
+        assert client.get(f"/media/experiments/{e['id']}/{private}").status_code == 401
 
 
 def test_reference_clip_upload_and_pick(client):

@@ -5,6 +5,7 @@ Nothing here trains a policy: archives hold seed policies with short real rollou
 
 from __future__ import annotations
 
+import re
 import threading
 import time
 from dataclasses import dataclass, field
@@ -239,7 +240,10 @@ def test_the_platform_annotator_renders_clips_and_stores_scripted_answers(db, tm
     annotator.request([query])
     assert reports == [(Phase.RENDERING_CLIPS, 0.0)]
     clips = sorted(p.name for p in (files.folder / "clips").iterdir())
-    assert clips == ["seed-00_ep001.webm", "seed-01_ep000.webm"]  # no temporary file left behind
+    # Opaque names (no temporary file left behind), the same for the next worker on this folder.
+    assert len(clips) == 2 and all(re.fullmatch(r"[0-9a-f]{32}\.webm", c) for c in clips)
+    again = MediaLayout(tmp_path / "media").experiment(eid)
+    assert sorted(again.clip(k, ep).name for k, ep in (("seed-00", 1), ("seed-01", 0))) == clips
     with db.session() as s:
         q = s.scalar(select(QueryRow).where(QueryRow.experiment_id == eid))
         paths = {s.get(ClipRow, q.clip_x_id).path, s.get(ClipRow, q.clip_i_id).path}

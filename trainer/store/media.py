@@ -6,9 +6,16 @@ for reading and writing the files themselves.
 
 from __future__ import annotations
 
+import hashlib
+import hmac
+import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
+PUBLIC = re.compile(r"experiments/\d+/(clips/[0-9a-f]+|reference(_upload)?)\.webm")
+"""Media-relative paths an annotator may fetch without the researcher token: query clips and the reference clip.
+Everything else (the run folder's configs, logs, archive and checkpoints, the clip key) tells the answer key."""
 CLIP_SIZE = (480, 270)
 """Width and height of the clips the worker renders: the label page shows two side by side."""
 
@@ -36,8 +43,26 @@ class ExperimentMedia:
         return self.policies_dir / f"{key}.pt"
 
     def clip(self, policy: str, episode: int) -> Path:
-        """The clip of one archived episode, as a query shows it."""
-        return self.folder / "clips" / f"{policy}_ep{episode:03d}.webm"
+        """The clip of one archived episode, as a query shows it, under a name that says nothing: a keyed hash
+        of the policy and episode, so an annotator cannot tell from a URL which side is the new policy, and a
+        resumed worker finds the clips it rendered before."""
+        digest = hmac.new(self._clip_key(), f"{policy}/{episode}".encode(), hashlib.sha256).hexdigest()[:32]
+        return self.folder / "clips" / f"{digest}.webm"
+
+    def _clip_key(self) -> bytes:
+        """The experiment's secret for clip names, made once (never served: see ``PUBLIC``)."""
+        path = self.folder / "clip.key"
+        if not path.exists():
+            self.folder.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_name(f"clip.key.{os.getpid()}.tmp")
+            tmp.write_bytes(os.urandom(32))
+            try:
+                os.link(tmp, path)  # atomic: a second process that raced here keeps the first key
+            except FileExistsError:
+                pass
+            finally:
+                tmp.unlink()
+        return path.read_bytes()
 
     def relative(self, path: Path) -> str:
         """What the database stores for one of these files."""
