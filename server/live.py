@@ -14,6 +14,9 @@ from sqlalchemy.orm import Session
 from trainer.store.db import Database
 from trainer.store.models import ExperimentRow
 
+EVENT_STREAM = {200: {"content": {"text/event-stream": {}}, "description": "server-sent events"}}
+"""How the spec describes an ``event_stream`` response."""
+
 
 def progress_payload(experiment: ExperimentRow) -> dict:
     return {

@@ -13,6 +13,7 @@ from fastapi.staticfiles import StaticFiles
 from labeling_ui import STATIC
 from server.auth import ensure_token
 from server.routers import annotate, experiments, export, media, pages
+from server.schemas import HealthOut
 from trainer.store.db import Database
 from trainer.store.errors import Conflict, Forbidden, InvalidInput, NotFound, StoreError
 from trainer.store.settings import Settings
@@ -73,8 +74,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         return response
 
     @app.get("/api/v1/health", tags=["health"])
-    def health() -> dict:
-        return {"status": "ok"}
+    def health() -> HealthOut:
+        return HealthOut(status="ok")
 
     app.include_router(experiments.router)
     app.include_router(export.router)

@@ -51,6 +51,72 @@ class ExperimentOut(BaseModel):
     metrics: dict = {}
 
 
+class HealthOut(BaseModel):
+    status: str
+
+
+class ProgressOut(BaseModel):
+    """Where the worker is with an experiment: what the dashboard's progress bar and the events stream show."""
+
+    id: int
+    status: str
+    phase: str
+    progress: float
+    """Share of the current phase done, 0..1."""
+    eta_s: float | None
+    iteration: int
+    message: str | None
+
+
+class AnnotationState(ProgressOut):
+    """What an annotator's page shows around the clips; nothing in it tells one side from the other."""
+
+    name: str
+    task: str
+    status_text: str | None
+    """Why nothing can be answered now (paused, stopped, finished), or None."""
+    human: bool
+    scripted_text: str | None
+    available: int
+    """Queries free to take now."""
+    answered_total: int
+    max_queries: int
+
+
+class IterationOut(BaseModel):
+    """One finished iteration as the loop logged it (``iterations.jsonl``): the fields every method writes, and
+    whatever else its parts logged (fit statistics, multipliers) as further keys."""
+
+    model_config = ConfigDict(extra="allow")
+
+    iteration: int
+    policy_id: str | None = None
+    queries_before: int | None = None
+    queries: int | None = None
+    d_pref: float | None = None
+    min_d_pref: float | None = None
+    discriminable_rate: float | None = None
+    features: dict[str, float | None] | None = None
+    constraint_satisfaction: float | None = None
+    fall_rate: float | None = None
+    wall_s: float | None = None
+
+
+class UndoOut(BaseModel):
+    query_id: int
+    undone: bool
+
+
+class ReleaseOut(BaseModel):
+    query_id: int
+    released: bool
+    """False when the lease had already ended or was someone else's."""
+
+
+class ReferenceOut(BaseModel):
+    reference_url: str
+
+
 class PolicyOut(BaseModel):
     model_config = ConfigDict(from_attributes=True)
 

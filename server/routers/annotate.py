@@ -10,9 +10,9 @@ from fastapi.responses import StreamingResponse
 from sqlalchemy import func, select
 
 from server.deps import DatabaseDep, ExperimentId, QueryId, SessionDep, SettingsDep, get_experiment
-from server.live import event_stream, progress_payload
+from server.live import EVENT_STREAM, event_stream, progress_payload
 from server.routers.media import media_url
-from server.schemas import LabelIn, LabelOut, NextQuery, ReleaseIn
+from server.schemas import AnnotationState, LabelIn, LabelOut, NextQuery, ReleaseIn, ReleaseOut, UndoOut
 from trainer.store.labels import (
     free_to_lease,
     lease_next_query,
@@ -143,21 +143,21 @@ def undo(
     settings: SettingsDep,
     annotator: str = Query(min_length=1, max_length=100),
     code: str | None = None,
-) -> dict:
+) -> UndoOut:
     _query_experiment(session, query_id, code)
     undo_label(session, query_id, annotator, settings.lease_seconds)
-    return {"query_id": query_id, "undone": True}
+    return UndoOut(query_id=query_id, undone=True)
 
 
 @router.post("/queries/{query_id}/release")
-def release(query_id: QueryId, body: ReleaseIn, session: SessionDep) -> dict:
+def release(query_id: QueryId, body: ReleaseIn, session: SessionDep) -> ReleaseOut:
     """Hand a leased query back now; the label page sends this when its tab is closed or left."""
     query = session.get(QueryRow, query_id)
     if query is None:
         raise HTTPException(404, f"no query {query_id}")
     visible_experiment(session, query.experiment_id, body.code)
     released = release_lease(session, query_id, body.annotator)
-    return {"query_id": query_id, "released": released}
+    return ReleaseOut(query_id=query_id, released=released)
 
 
 def annotation_state(session, experiment: ExperimentRow, now: datetime | None = None) -> dict:
@@ -178,13 +178,17 @@ def annotation_state(session, experiment: ExperimentRow, now: datetime | None = 
     }
 
 
-@router.get("/experiments/{experiment_id}/annotation")
+@router.get("/experiments/{experiment_id}/annotation", response_model=AnnotationState)
 def annotation(experiment_id: ExperimentId, session: SessionDep, code: str | None = None) -> dict:
     """The state an annotator's page needs; answers in every experiment status, unlike queries/next."""
     return annotation_state(session, visible_experiment(session, experiment_id, code))
 
 
-@router.get("/experiments/{experiment_id}/annotation/events")
+@router.get(
+    "/experiments/{experiment_id}/annotation/events",
+    response_class=StreamingResponse,
+    responses=EVENT_STREAM,
+)
 def annotation_events(
     experiment_id: ExperimentId, request: Request, db: DatabaseDep, code: str | None = None
 ) -> StreamingResponse:

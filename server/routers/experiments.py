@@ -10,9 +10,18 @@ from fastapi.responses import FileResponse, StreamingResponse
 from sqlalchemy import case, func, select
 
 from server.deps import DatabaseDep, ExperimentId, PolicyId, Researcher, SessionDep, SettingsDep, get_experiment
-from server.live import event_stream, progress_payload
+from server.live import EVENT_STREAM, event_stream, progress_payload
 from server.routers.media import media_url
-from server.schemas import ExperimentAction, ExperimentCreate, ExperimentOut, PolicyOut, QueryOut
+from server.schemas import (
+    ExperimentAction,
+    ExperimentCreate,
+    ExperimentOut,
+    IterationOut,
+    PolicyOut,
+    ProgressOut,
+    QueryOut,
+    ReferenceOut,
+)
 from trainer.loop.config import ExperimentConfig
 from trainer.store.media import MediaLayout
 from trainer.store.models import (
@@ -106,7 +115,7 @@ def control_experiment(experiment_id: ExperimentId, action: ExperimentAction, se
     return _out(session, experiment)
 
 
-@router.get("/{experiment_id}/iterations")
+@router.get("/{experiment_id}/iterations", response_model=list[IterationOut], response_model_exclude_unset=True)
 def list_iterations(experiment_id: ExperimentId, session: SessionDep) -> list[dict]:
     return [it.metrics for it in get_experiment(session, experiment_id).iterations]
 
@@ -123,7 +132,11 @@ def list_policies(experiment_id: ExperimentId, session: SessionDep) -> list[Poli
     return out
 
 
-@router.get("/{experiment_id}/policies/{policy_id}/checkpoint")
+@router.get(
+    "/{experiment_id}/policies/{policy_id}/checkpoint",
+    response_class=FileResponse,
+    responses={200: {"content": {"application/octet-stream": {}}, "description": "the TorchScript policy"}},
+)
 def download_checkpoint(experiment_id: ExperimentId, policy_id: PolicyId, session: SessionDep, settings: SettingsDep):
     policy = session.get(PolicyRow, policy_id)
     if policy is None or policy.experiment_id != experiment_id:
@@ -176,12 +189,12 @@ def list_queries(experiment_id: ExperimentId, session: SessionDep, status: str |
     return list(_queries(session, experiment_id, status))
 
 
-@router.get("/{experiment_id}/progress")
+@router.get("/{experiment_id}/progress", response_model=ProgressOut)
 def progress(experiment_id: ExperimentId, session: SessionDep) -> dict:
     return progress_payload(get_experiment(session, experiment_id))
 
 
-@router.get("/{experiment_id}/events")
+@router.get("/{experiment_id}/events", response_class=StreamingResponse, responses=EVENT_STREAM)
 def events(experiment_id: ExperimentId, request: Request, db: DatabaseDep) -> StreamingResponse:
     """Server-sent events: the progress object whenever it changes (checked every second)."""
     with db.session() as s:
@@ -197,13 +210,13 @@ def _check_experiment(db, experiment_id: int) -> None:
         get_experiment(s, experiment_id)
 
 
-def _set_reference(session, experiment_id: int, path: str, policy_id: int | None) -> dict:
+def _set_reference(session, experiment_id: int, path: str, policy_id: int | None) -> ReferenceOut:
     for old in session.scalars(
         select(ClipRow).where(ClipRow.experiment_id == experiment_id, ClipRow.kind == "reference")
     ):
         session.delete(old)
     session.add(ClipRow(experiment_id=experiment_id, policy_id=policy_id, kind="reference", path=path))
-    return {"reference_url": media_url(path)}
+    return ReferenceOut(reference_url=media_url(path))
 
 
 @router.put(
@@ -214,7 +227,7 @@ def _set_reference(session, experiment_id: int, path: str, policy_id: int | None
 )
 async def upload_reference(
     experiment_id: ExperimentId, request: Request, db: DatabaseDep, settings: SettingsDep
-) -> dict:
+) -> ReferenceOut:
     """Upload the reference clip shown above the candidates (a WebM file as the request body)."""
     await run_in_threadpool(_check_experiment, db, experiment_id)  # never the DB lock on the event loop
     if request.headers.get("content-type", "").split(";")[0].strip() != "video/webm":
@@ -228,7 +241,7 @@ async def upload_reference(
     target.parent.mkdir(parents=True, exist_ok=True)
     target.write_bytes(body)
 
-    def store() -> dict:
+    def store() -> ReferenceOut:
         with db.session() as s:
             return _set_reference(s, experiment_id, relative, None)
 
@@ -236,7 +249,7 @@ async def upload_reference(
 
 
 @router.post("/{experiment_id}/reference/{policy_id}")
-def pick_reference(experiment_id: ExperimentId, policy_id: PolicyId, session: SessionDep) -> dict:
+def pick_reference(experiment_id: ExperimentId, policy_id: PolicyId, session: SessionDep) -> ReferenceOut:
     """Use an archived policy as the reference: one of its clips that the worker has rendered."""
     get_experiment(session, experiment_id)
     policy = session.get(PolicyRow, policy_id)

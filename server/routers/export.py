@@ -73,7 +73,11 @@ def _csv(records: list[LabelRecord]) -> str:
     return buffer.getvalue()
 
 
-@router.get("/{experiment_id}/export")
+@router.get(
+    "/{experiment_id}/export",
+    response_class=StreamingResponse,
+    responses={200: {"content": {"application/x-ndjson": {}, "text/csv": {}}, "description": "one record per label"}},
+)
 def export(
     experiment_id: ExperimentId, session: SessionDep, format: Literal["jsonl", "csv"] = Query("jsonl")
 ) -> StreamingResponse:

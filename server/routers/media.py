@@ -22,7 +22,11 @@ def media_url(relative: str) -> str:
     return f"/media/{relative}"
 
 
-@router.get("/media/{path:path}")
+@router.get(
+    "/media/{path:path}",
+    response_class=FileResponse,
+    responses={200: {"content": {t: {} for t in MEDIA_TYPES.values()}, "description": "the file"}},
+)
 def media(
     path: str,
     settings: SettingsDep,

@@ -58,6 +58,20 @@ def test_the_openapi_spec_declares_the_bearer_token_so_docs_can_authorize(client
     assert client.get("/api/v1/experiments", headers={"Authorization": f"bearer {TOKEN}"}).status_code == 200
 
 
+def test_every_json_endpoint_declares_its_response(client):
+    """Typed responses: the spec says what each endpoint returns, so clients and fuzzers can check it."""
+    untyped = []
+    for path, operations in client.get("/openapi.json").json()["paths"].items():
+        for method, op in operations.items():
+            for status, response in op["responses"].items():
+                schema = response.get("content", {}).get("application/json", {}).get("schema")
+                if status.startswith("2") and schema is not None:
+                    inner = schema.get("items", schema)
+                    if "$ref" not in inner and "anyOf" not in inner:
+                        untyped.append(f"{method.upper()} {path}")
+    assert untyped == []
+
+
 @pytest.mark.parametrize("headers", [{}, {"Authorization": "Bearer nope"}, {"Authorization": TOKEN}])
 def test_researcher_endpoints_need_the_token(client, headers):
     r = client.get("/api/v1/experiments", headers=headers)
