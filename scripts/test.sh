@@ -5,4 +5,5 @@ cd "$(dirname "$0")/.."
 bash scripts/install.sh dev
 . .venv/bin/activate
 ruff check .
-python -m pytest -q
+# Two workers: the end-to-end tests mostly wait on servers and subprocesses; two at once take about 0.6 of the time.
+python -m pytest -q -n 2
