@@ -7,6 +7,8 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from trainer.loop.config import SEED_MAX
+
 ExperimentAction = Literal["start", "pause", "resume", "stop"]
 
 
@@ -19,7 +21,7 @@ class ExperimentCreate(BaseModel):
     annotator: Literal["human", "simulated", "noisy", "overconfident"] = "human"
     threshold: str | float = "medium"
     preset: str = "fast"
-    seed: int = 0
+    seed: int = Field(0, ge=0, le=SEED_MAX)
     max_queries: int = Field(500, ge=1, le=100_000)
     queries_per_iteration: int = Field(10, ge=1, le=1000)
     seed_queries: int | None = Field(

@@ -88,6 +88,8 @@ def test_researcher_endpoints_need_the_token(client, headers):
         ({"annotator": "gpt"}, "annotator"),
         ({"max_queries": 0}, "max_queries"),
         ({"seed_queries": 46}, "exceeds the 45 pairs of 10 seeds"),
+        ({"seed": 2**70}, "seed"),  # overflowed SQLite's integer: a 500 the fuzzer found
+        ({"seed": -1}, "seed"),
         ({"colour": "red"}, "colour"),
     ],
 )

@@ -18,6 +18,9 @@ from trainer.loop.methods import Method, get_method
 from trainer.preference.commands import SEED_DESIGNS
 from trainer.rl.config import get_preset
 
+SEED_MAX = 2**31 - 1
+"""Seeds are 31-bit: every draw's seed is derived from the run's (``run_seed``), and the database stores it."""
+
 
 @dataclass(frozen=True)
 class ExperimentConfig:
@@ -118,6 +121,8 @@ class ExperimentConfig:
         for name in ("max_queries", "queries_per_iteration"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
+        if not 0 <= self.seed <= SEED_MAX:
+            raise ValueError(f"seed must be in [0, {SEED_MAX}], got {self.seed}")
         if self.seed_design not in SEED_DESIGNS:
             raise ValueError(f"unknown seed_design {self.seed_design!r}; choose one of: {', '.join(SEED_DESIGNS)}")
         if self.seed_queries is not None and self.seed_queries < 0:
