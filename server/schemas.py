@@ -30,29 +30,6 @@ class ExperimentCreate(BaseModel):
     access_code: str | None = Field(None, max_length=100)
 
 
-class ExperimentOut(BaseModel):
-    model_config = ConfigDict(from_attributes=True)
-
-    id: int
-    name: str
-    task: str
-    method: str
-    annotator: str
-    threshold: float
-    preset: str
-    seed: int
-    max_queries: int
-    status: str
-    phase: str
-    progress: float
-    eta_s: float | None
-    iteration: int
-    message: str | None
-    created_at: datetime
-    updated_at: datetime
-    metrics: dict = {}
-
-
 class HealthOut(BaseModel):
     status: str
 
@@ -68,6 +45,22 @@ class ProgressOut(BaseModel):
     eta_s: float | None
     iteration: int
     message: str | None
+
+
+class ExperimentOut(ProgressOut):
+    model_config = ConfigDict(from_attributes=True)
+
+    name: str
+    task: str
+    method: str
+    annotator: str
+    threshold: float
+    preset: str
+    seed: int
+    max_queries: int
+    created_at: datetime
+    updated_at: datetime
+    metrics: dict = {}
 
 
 class AnnotationState(ProgressOut):
