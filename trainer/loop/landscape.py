@@ -64,7 +64,7 @@ def figure_reward_landscape(runs: list[Run], path: Path) -> None:
         ax.scatter([task.targets[a]], [task.targets[b]], marker="+", s=90, color="red", label="f*")
         ax.set_title(
             f"{run.label}, {threshold_label(run.config['threshold'])} s{run.config['seed']}: "
-            f"{fit.get('pairs', 0)} decided labels\n"
+            f"R_H fitted on {fit.get('pairs', 0)} labels, {_decided(run)} decided\n"
             f"R_H peak at d_pref {d_pref(peak, task):.2f}",
             fontsize=9,
         )
@@ -77,3 +77,9 @@ def figure_reward_landscape(runs: list[Run], path: Path) -> None:
     axes.flat[0].legend(fontsize=7, loc="lower left")
     fig.colorbar(image, ax=axes.ravel().tolist(), label="R_H (standardised over the box)")
     fig.savefig(path, dpi=110)
+
+
+def _decided(run: Run) -> int:
+    """Decided labels (y != 0.5) of the whole run, from its last iteration's cumulative discrimination rate."""
+    last = run.iterations[-1] if run.iterations else {}
+    return round((last.get("discriminable_rate_cumulative") or 0.0) * last.get("queries", 0))
