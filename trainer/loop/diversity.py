@@ -46,8 +46,8 @@ class DiscriminatorDiversity:
     """
 
     def __init__(self, task: Task, partners: int, every: int, deadlock_breaker: bool, seed: Callable[..., int]) -> None:
-        self.task, self.partners, self.every = task, partners, every
-        self.deadlock_breaker, self.seed = deadlock_breaker, seed
+        self.partners, self.every, self.seed = partners, every, seed
+        self.fallback = DistanceDiversity(task) if deadlock_breaker else NoDiversity()
 
     def term(self, i: int, archive: PolicyArchive, discriminator: Discriminator) -> tuple[Diversity | None, str]:
         if discriminator.trained:
@@ -57,6 +57,5 @@ class DiscriminatorDiversity:
                 ids = [ids[k] for k in sorted(rng.choice(len(ids), self.partners, replace=False))]
             trajectories = np.stack([archive.features(k)[0] for k in ids])
             return DiscriminabilityReward(discriminator, trajectories, every=self.every), "discriminator"
-        if self.deadlock_breaker:
-            return DistanceReward(self.task, archive.policy_features()), "distance (fallback)"
-        return None, "none"
+        diversity, kind = self.fallback.term(i, archive, discriminator)
+        return diversity, f"{kind} (fallback)" if diversity is not None else kind

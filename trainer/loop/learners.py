@@ -53,8 +53,8 @@ class PolicyLearner(Protocol):
 
 @dataclass(frozen=True)
 class Checkpoints:
-    """``it-XXXX.state.pt`` beside the archive: the learner state that the next iteration goes on from. Only
-    the newest two are kept, so a run interrupted while writing one still has the one before."""
+    """``it-0007.state.pt`` (iteration 7) beside the archive: the learner state that the next iteration goes on
+    from. Only the newest two are kept, so a run interrupted while writing one still has the one before."""
 
     root: Path
 

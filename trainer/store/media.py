@@ -11,6 +11,7 @@ import hmac
 import os
 import re
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 PUBLIC = re.compile(r"experiments/\d+/(clips/[0-9a-f]+|reference(_upload)?)\.webm")
@@ -46,11 +47,13 @@ class ExperimentMedia:
         """The clip of one archived episode, as a query shows it, under a name that says nothing: a keyed hash
         of the policy and episode, so an annotator cannot tell from a URL which side is the new policy, and a
         resumed worker finds the clips it rendered before."""
-        digest = hmac.new(self._clip_key(), f"{policy}/{episode}".encode(), hashlib.sha256).hexdigest()[:32]
+        digest = hmac.new(self._clip_key, f"{policy}/{episode}".encode(), hashlib.sha256).hexdigest()[:32]
         return self.folder / "clips" / f"{digest}.webm"
 
+    @cached_property
     def _clip_key(self) -> bytes:
-        """The experiment's secret for clip names, made once (never served: see ``PUBLIC``)."""
+        """The experiment's secret for clip names, made once and read once per instance (never served: see
+        ``PUBLIC``)."""
         path = self.folder / "clip.key"
         if not path.exists():
             self.folder.mkdir(parents=True, exist_ok=True)
