@@ -10,11 +10,7 @@ import sys
 
 from sqlalchemy import select
 
-from trainer.annotators import parse_threshold
-from trainer.cli import build_parser, guarded, run_command
-from trainer.features.tasks import TASKS
-from trainer.loop.config import ExperimentConfig
-from trainer.rl.config import PRESETS
+from trainer.cli import add_experiment_options, build_parser, experiment_config, guarded, run_command
 from trainer.store.db import Database
 from trainer.store.models import ExperimentRow, experiment_row
 from trainer.store.settings import Settings
@@ -37,9 +33,7 @@ def parser() -> argparse.ArgumentParser:
         help="run headless: the default experiment is answered by the simulated annotator at this "
         "threshold (small, medium, large or a number) through the database",
     )
-    up.add_argument("--task", default="posture", choices=list(TASKS))
-    up.add_argument("--preset", default="fast", choices=list(PRESETS))
-    up.add_argument("--max-queries", type=int, default=200)
+    add_experiment_options(up, skip=("annotator", "threshold"))
     return root
 
 
@@ -52,13 +46,11 @@ def default_experiment(settings: Settings, args: argparse.Namespace) -> tuple[in
             if newest is not None and args.simulated is None:
                 return newest.id, False
             human = args.simulated is None
-            cfg = ExperimentConfig(
-                task=args.task,
-                preset=args.preset,
-                max_queries=args.max_queries,
+            cfg = experiment_config(
+                args,
                 annotator="human" if human else "simulated",
-                threshold="medium" if human else parse_threshold(args.simulated),
-            ).validated()
+                threshold="medium" if human else args.simulated,
+            )
             label = "human" if human else f"simulated {cfg.threshold:g}"
             row = experiment_row(cfg, name=f"{args.task} ({label})", status="running")
             s.add(row)

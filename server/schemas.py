@@ -5,29 +5,53 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, create_model
 
-from trainer.loop.config import SEED_MAX
+from trainer.loop.config import OPTIONS, ExperimentConfig
+from trainer.loop.options import RUN, Option
 
 ExperimentAction = Literal["start", "pause", "resume", "stop"]
 
 
-class ExperimentCreate(BaseModel):
+PYTHON_TYPES: dict[str, object] = {"int": int, "float": float, "bool": bool, "str": str, "threshold": str | float}
+
+API_OPTIONS = tuple(opt for opt in OPTIONS if opt.group != RUN)
+"""The settings the REST API and the form offer: all but how a run uses its machine, which the worker decides."""
+
+
+def _option_field(opt: Option) -> tuple[object, object]:
+    """A request field for an ``ExperimentConfig`` setting. Its range and choices are documented in the schema
+    and checked by ``ExperimentConfig.validated``, so that the API refuses a value with the command line's words."""
+    extra: dict[str, object] = {}
+    if opt.choices:
+        extra["enum"] = list(opt.choices)
+    if opt.minimum is not None:
+        extra["minimum"] = opt.minimum
+    if opt.maximum is not None:
+        extra["maximum"] = opt.maximum
+    description = opt.help + (f" (null: {opt.none_means})" if opt.nullable else "")
+    kind = PYTHON_TYPES[opt.kind]
+    annotation = kind | None if opt.nullable else kind
+    return annotation, Field(opt.default, description=description, json_schema_extra=extra or None)
+
+
+class _Create(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     name: str = Field("", max_length=200)
-    task: str = "posture"
-    method: str = "dapper"
-    annotator: Literal["human", "simulated", "noisy", "overconfident"] = "human"
-    threshold: str | float = "medium"
-    preset: str = "fast"
-    seed: int = Field(0, ge=0, le=SEED_MAX)
-    max_queries: int = Field(500, ge=1, le=100_000)
-    queries_per_iteration: int = Field(10, ge=1, le=1000)
-    seed_queries: int | None = Field(
-        None, ge=0, le=1000, description="queries between seed policies before iteration 1 (default: one batch)"
-    )
     access_code: str | None = Field(None, max_length=100)
+
+    def config(self) -> ExperimentConfig:
+        """The validated configuration this request asks for (a ValueError naming a bad setting)."""
+        return ExperimentConfig(**{opt.name: getattr(self, opt.name) for opt in API_OPTIONS}).validated()
+
+
+ExperimentCreate = create_model(
+    "ExperimentCreate",
+    __base__=_Create,
+    __doc__="A new experiment: a name, an optional access code for its annotators, and its settings.",
+    **{opt.name: _option_field(opt) for opt in API_OPTIONS},
+)
 
 
 class HealthOut(BaseModel):
@@ -58,6 +82,8 @@ class ExperimentOut(ProgressOut):
     preset: str
     seed: int
     max_queries: int
+    config: dict
+    """Every setting of the run, defaults resolved (``ExperimentConfig``)."""
     created_at: datetime
     updated_at: datetime
     metrics: dict = {}
@@ -169,7 +195,8 @@ class LabelRecord(BaseModel):
 
 class NextQuery(BaseModel):
     query_id: int
-    iteration: int
+    batch: str
+    """An opaque name of the query's batch: the same for the queries of one iteration, and nothing more."""
     left_url: str | None
     right_url: str | None
     reference_url: str | None

@@ -7,78 +7,51 @@ import json
 import sys
 from pathlib import Path
 
-from trainer.annotators import ANNOTATOR_KINDS
 from trainer.features.tasks import TASKS
-from trainer.loop.methods import METHODS
-from trainer.preference.commands import SEED_DESIGNS
+from trainer.loop.config import OPTIONS, ExperimentConfig
+from trainer.loop.options import ADVANCED, BASIC, RUN
 from trainer.rl.config import PRESETS, TARGET_REWARDS
+
+GROUP_TITLES = {
+    BASIC: "experiment",
+    ADVANCED: "method hyper-parameters",
+    RUN: "this machine",
+}
+
+
+def add_experiment_options(p: argparse.ArgumentParser, skip: tuple[str, ...] = ()) -> None:
+    """One flag per ``ExperimentConfig`` setting (``OPTIONS``), with its default and help. Allowed values are
+    checked by ``ExperimentConfig.validated``, as for the REST API, so that both say the same thing."""
+    groups = {key: p.add_argument_group(title) for key, title in GROUP_TITLES.items()}
+    for opt in OPTIONS:
+        if opt.name in skip:
+            continue
+        text = opt.help + (f"; one of: {', '.join(opt.choices)}" if opt.choices else "")
+        shown = ("on" if opt.default else "off") if opt.kind == "bool" else (opt.none_means or opt.default)
+        kwargs: dict = {"default": opt.default, "help": f"{text} (default: {shown})"}
+        if opt.kind == "bool":
+            kwargs["action"] = argparse.BooleanOptionalAction
+        elif opt.kind in ("int", "float"):
+            kwargs["type"] = int if opt.kind == "int" else float
+        groups[opt.group].add_argument(opt.flag, **kwargs)
+
+
+def experiment_config(args: argparse.Namespace, **fields: object) -> ExperimentConfig:
+    """The validated config the flags of ``add_experiment_options`` name, with ``fields`` on top."""
+    given = {opt.name: getattr(args, opt.name) for opt in OPTIONS if hasattr(args, opt.name)}
+    return ExperimentConfig(**(given | fields)).validated()
 
 
 def _experiment_args(p: argparse.ArgumentParser, many: bool) -> None:
-    p.add_argument("--task", default="posture", choices=list(TASKS))
-    p.add_argument("--annotator", default="simulated", choices=ANNOTATOR_KINDS)
-    p.add_argument("--preset", default="fast", choices=list(PRESETS))
-    p.add_argument("--max-queries", type=int, default=500)
-    p.add_argument("--queries-per-iteration", type=int, default=10, help="N (default 10)")
-    p.add_argument(
-        "--alpha",
-        type=float,
-        default=5.0,
-        help="query-sampling temperature (default 5; the paper's 1e-3 samples uniformly)",
-    )
-    p.add_argument(
-        "--beta",
-        type=float,
-        default=0.6,
-        help="weight of R_D in the policy reward (default 0.6)",
-    )
-    p.add_argument(
-        "--standardise-diversity",
-        action="store_true",
-        help="standardise R_D over the feature box like R_H, so that beta weighs terms of one spread",
-    )
-    p.add_argument(
-        "--init-spread",
-        type=float,
-        default=0.5,
-        help="start each from-scratch policy at a random command within +-this on the task's features "
-        "(default 0.5; 0: the controller's neutral gait)",
-    )
-    p.add_argument(
-        "--seed-design",
-        default="corners",
-        choices=SEED_DESIGNS,
-        help="where the archive's seed policies sit: the command box's corners first, then a Latin hypercube "
-        "(default), a Latin hypercube on the task's features only, or independent uniform draws",
-    )
-    p.add_argument(
-        "--no-ties",
-        dest="ties",
-        action="store_false",
-        help='R_H learns from decided labels only, as the paper (default: also from "can\'t decide", as equal)',
-    )
-    p.add_argument(
-        "--seed-queries",
-        type=int,
-        default=None,
-        help="queries between pairs of seed policies before iteration 1 (default: one batch of N; 0: none)",
-    )
-    p.add_argument(
-        "--ppo-iterations",
-        type=int,
-        default=None,
-        help="override J, the iterations per policy (PPO updates, or CMA-ES generations for the command learner)",
-    )
-    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--out", type=Path, required=True, help="the run's folder (an unfinished run there resumes)")
     if many:
+        add_experiment_options(p, skip=("method", "threshold", "seed"))
         p.add_argument("--methods", default="dapper,baseline,dapper-no-rd", help="comma-separated")
         p.add_argument("--thresholds", default="medium", help="comma-separated: small, medium, large or numbers")
         p.add_argument("--seeds", default="0,1", help="comma-separated")
         p.add_argument("--jobs", type=int, default=None, help="runs at once (default: one per two cores)")
     else:
-        p.add_argument("--method", default="dapper", help=f"one of: {', '.join(METHODS)}")
-        p.add_argument("--threshold", default="medium", help="small (0.2), medium (0.3), large (0.4) or a number")
-        p.add_argument("--seed", type=int, default=0)
+        add_experiment_options(p)
 
 
 def build_parser() -> tuple[argparse.ArgumentParser, argparse._SubParsersAction]:
@@ -129,33 +102,12 @@ def build_parser() -> tuple[argparse.ArgumentParser, argparse._SubParsersAction]
     return parser, sub
 
 
-def _config(args: argparse.Namespace, **fields: object):
-    from trainer.loop.config import ExperimentConfig
-
-    return ExperimentConfig(
-        task=args.task,
-        annotator=args.annotator,
-        preset=args.preset,
-        max_queries=args.max_queries,
-        queries_per_iteration=args.queries_per_iteration,
-        alpha=args.alpha,
-        beta=args.beta,
-        standardise_diversity=args.standardise_diversity,
-        init_spread=args.init_spread,
-        seed_design=args.seed_design,
-        seed_queries=args.seed_queries,
-        ties=args.ties,
-        ppo_iterations=args.ppo_iterations,
-        **fields,
-    ).validated()
-
-
 def _run(args: argparse.Namespace) -> dict:
     from tqdm import tqdm
 
     from trainer.loop.experiment import Experiment
 
-    cfg = _config(args, method=args.method, threshold=args.threshold, seed=args.seed)
+    cfg = experiment_config(args)
     bar = tqdm(total=cfg.max_queries, desc=f"{cfg.method} {cfg.task}", unit="query")
 
     def progress(event: dict) -> None:
@@ -176,7 +128,7 @@ def _run(args: argparse.Namespace) -> dict:
 def _sweep(args: argparse.Namespace) -> list[dict]:
     from trainer.loop.sweep import run_sweep, sweep_specs
 
-    base = _config(args)
+    base = experiment_config(args)
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     thresholds = [t.strip() for t in args.thresholds.split(",") if t.strip()]
     return run_sweep(sweep_specs(base, methods, thresholds, _seeds(args.seeds), args.out), args.jobs)

@@ -32,15 +32,16 @@
   async function create(ev) {
     ev.preventDefault();
     const form = ev.target;
-    const data = Object.fromEntries(new FormData(form));
-    const body = {
-      ...data,
-      seed: Number(data.seed),
-      max_queries: Number(data.max_queries),
-      queries_per_iteration: Number(data.queries_per_iteration),
-      threshold: isNaN(Number(data.threshold)) || data.threshold === "" ? data.threshold : Number(data.threshold),
-      access_code: data.access_code || null,
-    };
+    const body = { name: form.elements.name.value, access_code: form.elements.access_code.value || null };
+    // Each setting's input says its kind; an empty number is null, the server's "default".
+    for (const input of form.querySelectorAll("[data-kind]")) {
+      const v = input.value.trim();
+      const kind = input.dataset.kind;
+      if (kind === "bool") body[input.name] = input.checked;
+      else if (kind === "int" || kind === "float") body[input.name] = v === "" ? null : Number(v);
+      else if (kind === "threshold") body[input.name] = v !== "" && !isNaN(Number(v)) ? Number(v) : v;
+      else body[input.name] = v;
+    }
     const r = await dapper.researcher("POST", "/api/v1/experiments", body).catch(() => ({ status: 0, data: null }));
     if (r.status !== 201) {
       $("form-error").textContent = dapper.detail(r);

@@ -16,7 +16,7 @@
   let shortcuts = localStorage.getItem("dapper.shortcuts") !== "off";
 
   let current = null; // the query on screen (NextQuery of the API)
-  let lastAnswered = null; // {id, iteration} of the answer that can still be undone
+  let lastAnswered = null; // {id, batch} of the answer that can still be undone
   let busy = false;
   let events = null;
   let fallback = null;
@@ -95,7 +95,7 @@
   function showQuery(q) {
     stopListening();
     current = q;
-    if (lastAnswered && lastAnswered.iteration !== q.iteration) {
+    if (lastAnswered && lastAnswered.batch !== q.batch) {
       lastAnswered = null; // a new batch: the last one is closed and its answers are final
       $("undo").hidden = true;
     }
@@ -139,7 +139,7 @@
         code: code || null,
       });
       if (r.status === 200 || r.status === 201) {
-        lastAnswered = { id: q.query_id, iteration: q.iteration };
+        lastAnswered = { id: q.query_id, batch: q.batch };
         $("undo").hidden = false;
         toast(`Saved: ${CHOICE_TEXT[choice]}`);
       } else {

@@ -20,6 +20,7 @@ from trainer.store.labels import (
     submit_label,
     undo_label,
 )
+from trainer.store.media import MediaLayout
 from trainer.store.models import ClipRow, ExperimentRow, LabelRow, QueryRow, utcnow
 
 router = APIRouter(prefix="/api/v1", tags=["annotation"])
@@ -99,7 +100,7 @@ def next_query(
     x_url, i_url = _clip_url(session, query.clip_x_id), _clip_url(session, query.clip_i_id)
     return NextQuery(
         query_id=query.id,
-        iteration=query.iteration,
+        batch=MediaLayout(settings.media).experiment(experiment_id).batch(query.iteration),
         left_url=x_url if query.left_is_x else i_url,
         right_url=i_url if query.left_is_x else x_url,
         reference_url=reference_url(session, experiment_id),

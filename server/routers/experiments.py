@@ -22,7 +22,6 @@ from server.schemas import (
     QueryOut,
     ReferenceOut,
 )
-from trainer.loop.config import ExperimentConfig
 from trainer.store.media import MediaLayout
 from trainer.store.models import (
     QUERY_STATUSES,
@@ -75,17 +74,7 @@ def _out(session, experiment: ExperimentRow) -> ExperimentOut:
 @router.post("", status_code=201, response_model=ExperimentOut)
 def create_experiment(body: ExperimentCreate, session: SessionDep) -> ExperimentOut:
     try:
-        cfg = ExperimentConfig(
-            method=body.method,
-            task=body.task,
-            annotator=body.annotator,
-            threshold=body.threshold,
-            preset=body.preset,
-            seed=body.seed,
-            max_queries=body.max_queries,
-            queries_per_iteration=body.queries_per_iteration,
-            seed_queries=body.seed_queries,
-        ).validated()
+        cfg = body.config()
     except ValueError as err:
         raise HTTPException(422, str(err)) from None
     experiment = experiment_row(cfg, name=body.name, access_code=body.access_code)

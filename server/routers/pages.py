@@ -11,12 +11,10 @@ from fastapi.templating import Jinja2Templates
 
 from labeling_ui import TEMPLATES
 from server.deps import ExperimentId, SessionDep
-from trainer.annotators import ANNOTATOR_KINDS
+from server.schemas import API_OPTIONS
 from trainer.annotators.simulated import THRESHOLDS
 from trainer.features.tasks import FEATURES, TASKS
 from trainer.loop.config import ExperimentConfig
-from trainer.loop.methods import METHODS
-from trainer.rl.config import PRESETS
 from trainer.store.models import ExperimentRow
 
 router = APIRouter(include_in_schema=False)
@@ -59,14 +57,7 @@ def new_experiment_page(request: Request) -> HTMLResponse:
     return templates.TemplateResponse(
         request,
         "new_experiment.html",
-        {
-            "tasks": list(TASKS),
-            "methods": list(METHODS),
-            "annotators": ["human", *ANNOTATOR_KINDS],
-            "thresholds": THRESHOLDS,
-            "presets": list(PRESETS),
-            "defaults": ExperimentConfig(),
-        },
+        {"options": API_OPTIONS, "thresholds": THRESHOLDS},
     )
 
 

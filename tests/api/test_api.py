@@ -30,7 +30,9 @@ def client(tmp_path, database_url):
 
 
 def create(client, **body) -> dict:
-    r = client.post("/api/v1/experiments", json={"preset": "tiny", "max_queries": 20, **body}, headers=AUTH)
+    r = client.post(
+        "/api/v1/experiments", json={"preset": "tiny", "max_queries": 20, "annotator": "human", **body}, headers=AUTH
+    )
     assert r.status_code == 201, r.text
     return r.json()
 
@@ -98,6 +100,80 @@ def test_bad_experiments_are_422_with_a_message(client, body, message):
     assert r.status_code == 422 and message in r.json()["detail"]
 
 
+SETTINGS = {
+    "method": "dapper-dm",
+    "task": "crawl",
+    "annotator": "noisy",
+    "threshold": 0.25,
+    "preset": "tiny",
+    "seed": 7,
+    "max_queries": 30,
+    "queries_per_iteration": 5,
+    "alpha": 2.0,
+    "beta": 0.4,
+    "seed_policies": 6,
+    "convergence": 0.03,
+    "stop_at_convergence": False,
+    "deadlock_breaker": False,
+    "ties": False,
+    "reward_scale": 0.2,
+    "rd_partners": 12,
+    "rd_every": 4,
+    "seed_queries": 4,
+    "seed_design": "stratified",
+    "standardise_diversity": True,
+    "init_spread": 0.25,
+    "ppo_iterations": 3,
+}
+"""A value other than the default for every setting the API and the form offer."""
+
+
+def _cli_flags(settings: dict) -> list[str]:
+    flags = []
+    for name, value in settings.items():
+        flag = name.replace("_", "-")
+        flags += [f"--{flag}" if value else f"--no-{flag}"] if isinstance(value, bool) else [f"--{flag}", str(value)]
+    return flags
+
+
+def test_every_setting_is_settable_from_the_api_the_form_and_the_command_line(client, tmp_path):
+    from server.cli import parser as dapper_parser
+    from server.schemas import API_OPTIONS
+    from trainer.cli import experiment_config
+
+    # One list: the request schema and the form offer the API's settings; `dapper run` and `dapper up` take them
+    # as flags (`up` answers by a person or by --simulated THRESHOLD instead of --annotator and --threshold).
+    assert set(SETTINGS) == {opt.name for opt in API_OPTIONS}
+    schema = client.get("/openapi.json").json()["components"]["schemas"]["ExperimentCreate"]["properties"]
+    assert set(schema) == {*SETTINGS, "name", "access_code"}
+    form = client.get("/experiments/new").text
+    assert all(f'name="{name}"' in form for name in SETTINGS)
+
+    made = create(client, **SETTINGS)
+    assert {k: made["config"][k] for k in SETTINGS} == SETTINGS
+    machine = {"nthread": 2, "poll_interval": 0.5}
+    run = dapper_parser().parse_args(["run", "--out", str(tmp_path), *_cli_flags(SETTINGS | machine)])
+    assert experiment_config(run).to_dict() == made["config"] | machine
+    answered = {k: v for k, v in SETTINGS.items() if k not in ("annotator", "threshold")}
+    up = dapper_parser().parse_args(["up", *_cli_flags(answered)])
+    assert experiment_config(up, annotator="noisy", threshold=0.25).to_dict() == made["config"] | {
+        "nthread": None,
+        "poll_interval": 1.0,
+    }
+
+
+@pytest.mark.parametrize(
+    ("name", "value"), [("beta", 2), ("task", "gallop"), ("seed", -1), ("seed_design", "grid"), ("threshold", "huge")]
+)
+def test_a_bad_setting_reads_the_same_from_the_api_and_the_command_line(client, tmp_path, capsys, name, value):
+    from trainer.cli import main
+
+    detail = client.post("/api/v1/experiments", json={name: value}, headers=AUTH).json()["detail"]
+    assert main(["run", "--out", str(tmp_path / "run"), f"--{name.replace('_', '-')}", str(value)]) == 2
+    assert capsys.readouterr().err.strip() == f"dapper: error: {detail}"
+    assert not (tmp_path / "run").exists()
+
+
 BEYOND_64_BITS = 8313050891754043080704
 
 
@@ -155,7 +231,7 @@ def test_the_batch_between_seeds_counts_the_seed_queries(client):
     add_queries(client, e["id"], 1, iteration=0)  # the worker is still rendering the other two
     client.post(f"/api/v1/experiments/{e['id']}/start", headers=AUTH)
     first = client.get(f"/api/v1/experiments/{e['id']}/queries/next", params={"annotator": "ann"}).json()
-    assert (first["iteration"], first["batch_total"]) == (0, 3)
+    assert first["batch_total"] == 3
 
 
 def test_labeling_flow(client):
@@ -293,6 +369,8 @@ def test_an_annotator_cannot_tell_the_sides_apart_from_what_it_can_reach(client,
     reachable = "\n".join(seen)
     for secret in ("seed-", "it-0001", "ep00", "policy", "features", "45.0", "left_is_x", "_x", '_i"'):
         assert secret not in reachable, secret
+    assert not any("iteration" in json.loads(t) for t in seen[:4])  # how far the run is: a batch name only
+    assert len({json.loads(t)["batch"] for t in seen[:4]}) == 1
     urls = [json.loads(t)[side] for t in seen[:4] for side in ("left_url", "right_url")]
     assert all(re.fullmatch(r"/media/experiments/\d+/clips/[0-9a-f]{32}\.webm", u) for u in urls)
     for private in ("run/config.json", "run/policies/index.json", "clip.key"):

@@ -259,12 +259,18 @@ def test_pages_without_a_trainer(platform, page):
     page.select_option("#f-preset", "tiny")
     page.select_option("#f-annotator", "simulated")
     page.fill("#f-threshold", "0.25")
+    page.click("#new-experiment summary")  # the method's hyper-parameters, folded away by default
+    page.fill("#f-alpha", "2")
+    page.uncheck("#f-ties")
+    page.fill("#f-ppo_iterations", "3")
     page.uncheck("#f-start")
     page.click("#new-experiment button[type=submit]")
     page.wait_for_url(f"{base}/experiments/*")
     page.wait_for_function("document.querySelector('#exp-status')?.textContent === 'created'")
     made = platform.http.get("/api/v1/experiments", headers=AUTH).json()[-1]
     assert (made["name"], made["threshold"], made["preset"]) == ("from the form", 0.25, "tiny")
+    cfg = made["config"]
+    assert (cfg["alpha"], cfg["ties"], cfg["ppo_iterations"], cfg["seed_queries"]) == (2.0, False, 3, 10)
     assert made["status"] == "created"
     page.click("button[data-action=start]")
     page.wait_for_function("document.querySelector('#exp-status')?.textContent === 'running'")
@@ -272,10 +278,12 @@ def test_pages_without_a_trainer(platform, page):
 
     # A bad value in the form: the API's message, no navigation.
     page.goto(f"{base}/experiments/new")
-    page.fill("#f-threshold", "huge")
+    page.fill("#f-threshold", "medium")
+    page.click("#new-experiment summary")
+    page.fill("#f-beta", "2")
     page.click("#new-experiment button[type=submit]")
     page.wait_for_function("document.querySelector('#form-error')?.textContent.length > 0")
-    assert "threshold" in page.inner_text("#form-error")
+    assert page.inner_text("#form-error") == "beta must be in [0, 1], got 2.0"  # the command line's words
 
     # The list shows both, with links to their pages.
     page.goto(f"{base}/experiments")

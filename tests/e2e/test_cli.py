@@ -188,15 +188,3 @@ def test_the_command_line_and_the_server_start_without_the_training_stack():
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0 and proc.stdout.strip() == "[]", proc.stdout + proc.stderr
-
-
-def test_cli_defaults_are_the_loops_defaults():
-    # The CLI keeps its defaults literal so that `dapper --help` does not import the training stack.
-    from trainer.cli import build_parser
-    from trainer.loop.config import ExperimentConfig
-
-    for command in ("run", "sweep"):
-        args = build_parser()[0].parse_args([command, "--out", "x"])
-        shared = ("task", "annotator", "preset", "max_queries", "queries_per_iteration", "alpha", "beta")
-        for name in (*shared, "init_spread", "standardise_diversity"):
-            assert getattr(args, name) == getattr(ExperimentConfig, name), (command, name)

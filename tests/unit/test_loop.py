@@ -212,11 +212,15 @@ def test_ex3_curves_group_dapper_runs_by_one_parameter(tmp_path):
         ("threshold", "tiny", "small, medium, large"),
         ("preset", "huge", "choose one of: tiny, fast, paper"),
         ("annotator", "gpt", "simulated, noisy, overconfident"),
-        ("max_queries", 0, "max_queries must be at least 1"),
+        ("max_queries", 0, r"max_queries must be in \[1, 100000\], got 0"),
         ("init_spread", 2.0, "init_spread must be in"),
         ("seed_design", "grid", "choose one of: stratified, uniform, corners"),
         ("seed_queries", 46, "exceeds the 45 pairs of 10 seeds"),
-        ("seed_queries", -1, "seed_queries must be at least 0"),
+        ("seed_queries", -1, r"seed_queries must be in \[0, 100000\], got -1"),
+        ("alpha", float("inf"), "alpha must be a finite number, got inf"),
+        ("ties", "yes", "ties must be true or false, got 'yes'"),
+        ("rd_every", 2.5, "rd_every must be an integer, got 2.5"),
+        ("beta", None, "beta must be set"),
     ],
 )
 def test_bad_choices_are_named(field, value, message):

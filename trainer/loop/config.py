@@ -13,10 +13,11 @@ import numpy as np
 
 from trainer.annotators import ANNOTATOR_KINDS, Query, parse_threshold
 from trainer.features.extractor import d_pref, policy_features
-from trainer.features.tasks import Task, get_task, named
-from trainer.loop.methods import Method, get_method
+from trainer.features.tasks import TASKS, Task, named
+from trainer.loop.methods import METHODS, Method, get_method
+from trainer.loop.options import BASIC, RUN, option, options_of
 from trainer.preference.commands import SEED_DESIGNS
-from trainer.rl.config import get_preset
+from trainer.rl.config import PRESETS, get_preset
 
 SEED_MAX = 2**31 - 1
 """Seeds are 31-bit: every draw's seed is derived from the run's (``run_seed``), and the database stores it."""
@@ -24,69 +25,119 @@ SEED_MAX = 2**31 - 1
 
 @dataclass(frozen=True)
 class ExperimentConfig:
-    method: str = "dapper"
-    task: str = "posture"
-    annotator: str = "simulated"
-    threshold: float = 0.3
+    """One run of a method: every setting a user can give on the command line, through the REST API or in the
+    form (``OPTIONS``, derived from these fields)."""
+
+    method: str = option(
+        "dapper", "the method (the paper's, a baseline or an ablation)", choices=tuple(METHODS), group=BASIC
+    )
+    task: str = option(
+        "posture", "the task, whose targets f* the simulated annotators judge by", choices=tuple(TASKS), group=BASIC
+    )
+    annotator: str = option(
+        "simulated",
+        'who answers: a scripted annotator, or "human" through the label page',
+        choices=(*ANNOTATOR_KINDS, "human"),
+        group=BASIC,
+    )
+    threshold: float = option(
+        0.3,
+        "d_disc of the scripted annotators: small (0.2), medium (0.3), large (0.4) or a number in [0, 1]",
+        kind="threshold",
+        group=BASIC,
+    )
     """d_disc below which the simulated annotators answer "can't decide" (medium)."""
-    preset: str = "fast"
-    seed: int = 0
-    max_queries: int = 500
-    queries_per_iteration: int = 10
+    preset: str = option("fast", "training preset (tiny is for tests)", choices=tuple(PRESETS), group=BASIC)
+    seed: int = option(0, "the run's seed; every draw derives from it", minimum=0, maximum=SEED_MAX, group=BASIC)
+    max_queries: int = option(500, "stop after this many labels", minimum=1, maximum=100_000, group=BASIC)
+    queries_per_iteration: int = option(10, "N, queries per iteration", minimum=1, maximum=1000, group=BASIC)
     """N."""
-    alpha: float = 5.0
+    alpha: float = option(
+        5.0, "query-sampling temperature (the paper's 1e-3 samples uniformly)", minimum=0.0, maximum=1000.0
+    )
     """Query-sampling temperature. The paper's 1e-3 makes sampling uniform (D is a probability, so the weights
     differ by at most 0.1 %), and the decided share falls as the archive fills with alike learned policies; at 5
     the partners D deems discriminable are asked again with each new policy, which decided more queries and
     converged on more seeds (docs/results/README.md, third extension)."""
-    beta: float = 0.6
-    seed_policies: int | None = None
+    beta: float = option(0.6, "weight of R_D in the policy reward", minimum=0.0, maximum=1.0)
+    seed_policies: int | None = option(
+        None,
+        "fixed gait commands seeding the archive",
+        minimum=0,
+        maximum=1000,
+        none_means="10 with the gait action space, 0 with raw joints",
+    )
     """Archive seeds for policy-to-policy methods; None: 10 with the gait action space, 0 with raw joints."""
-    convergence: float = 0.02
-    stop_at_convergence: bool = True
-    deadlock_breaker: bool = True
+    convergence: float = option(
+        0.02, "d_pref below which a learned policy counts as converged", minimum=0.0, maximum=1.0
+    )
+    stop_at_convergence: bool = option(True, "stop the run at the first converged policy")
+    deadlock_breaker: bool = option(True, "while D has not seen both kinds of label, R_D is the feature distance")
     """While D has not seen both kinds of label (all "can't decide" so far, or none), DAPPER's R_D falls back to
     Ours-DM's distance term: without labels of both kinds R_D is flat, and a label-free diversity push is what
     gets such a loop out of its deadlock (docs/benchmarks.md, evidence behind the code's defaults)."""
-    ties: bool = True
+    ties: bool = option(
+        True, 'R_H also fits "can\'t decide" labels, as equal returns (off: decided only, as the paper)'
+    )
     """R_H also fits "can't decide" labels, as equal returns (y = 0.5, B-Pref's equal labels); False: decided
     labels only, as the paper. At a threshold a tie says two trajectories are close in preference, which decided
     labels alone never say: fitted on those only, R_H is a slope from the losers to the winners whose optimum
     lies on the edge of the box, and a learner that reaches R_H's optimum goes there every iteration
     (docs/results/README.md)."""
-    reward_scale: float = 0.15
+    reward_scale: float = option(0.15, "scale of the learned reward r", minimum=0.0, maximum=100.0)
     """r is scaled to the stand-in reward's size, which the PPO presets were tuned on: larger rewards outweigh
     the constraint multipliers (docs/benchmarks.md, evidence behind the code's defaults)."""
-    rd_partners: int = 24
+    rd_partners: int = option(24, "archived policies R_D averages D over", minimum=1, maximum=1000)
     """R_D averages D over at most this many archived policies (a seeded subset per iteration): D runs for
     every environment and step against each of them, so its cost grows with the partners (docs/benchmarks.md,
     evidence behind the code's defaults)."""
-    rd_every: int = 8
+    rd_every: int = option(8, "R_D scores every rd_every-th step of an episode", minimum=1, maximum=1000)
     """R_D scores D against the partners on every rd_every-th step of an episode only, paying rd_every times its
     value there (``DiscriminabilityReward``): a fraction of the cost for nearly the same episode return
     (docs/benchmarks.md, R_D's cost)."""
-    seed_queries: int | None = None
+    seed_queries: int | None = option(
+        None,
+        "queries between pairs of seed policies before iteration 1",
+        minimum=0,
+        maximum=100_000,
+        none_means="one batch of N; 0: none",
+    )
     """Queries between pairs of archive seeds before iteration 1 (iteration 0 in ``queries.jsonl``, counted like
     every other query); None: one batch of N (fewer if the seeds have fewer pairs), 0 for methods without an
     archive. The untrained R_H sends every from-scratch policy to one spot, often less than a threshold in d_pref
     from every seed; seeds spread over the box differ by more among themselves, so R_H and D start from labels
     of both kinds (docs/results/README.md)."""
-    seed_design: str = "corners"
+    seed_design: str = option(
+        "corners",
+        "where the seed policies sit: the command box's corners then a Latin "
+        "hypercube, a Latin hypercube, or uniform draws",
+        choices=SEED_DESIGNS,
+    )
     """How the archive's seed commands are drawn: "stratified" (a Latin hypercube on the task's features),
     "corners" (the command box's corners, then a Latin hypercube) or "uniform" (independent draws, the design of
     stored runs older than this field, ``ADDED_LATER``); ``seed_commands``."""
-    standardise_diversity: bool = False
+    standardise_diversity: bool = option(False, "standardise R_D over the feature box like R_H")
     """Standardise R_D over the feature box like R_H, so that beta weighs terms of the same spread (the paper's
     R_D is D's probability, in [0, 1])."""
-    init_spread: float = 0.5
+    init_spread: float = option(
+        0.5, "start each policy at a random command within +-this (0: the neutral gait)", minimum=0.0, maximum=1.0
+    )
     """Each from-scratch policy starts at a command drawn uniformly in +-init_spread (action units) on the task's
     features instead of at the controller's neutral gait (0: always neutral; the baseline draws once). Random
     starts spread the learned policies, and every run that converged had them (docs/results/README.md, second
     and third extensions)."""
-    ppo_iterations: int | None = None
+    ppo_iterations: int | None = option(
+        None,
+        "J, iterations per policy (PPO updates or CMA-ES generations)",
+        minimum=1,
+        maximum=100_000,
+        none_means="the preset's",
+    )
     """J override, e.g. the baseline's J in {300, 30, 10} of the paper's calculation-time study."""
-    nthread: int | None = None
-    poll_interval: float = 1.0
+    nthread: int | None = option(None, "physics threads", minimum=1, maximum=1024, none_means="every core", group=RUN)
+    poll_interval: float = option(
+        1.0, "seconds between checks for a later annotator's labels", minimum=0.01, maximum=60.0, group=RUN
+    )
     """Seconds between checks for labels of an annotator that answers later (a human through the database)."""
 
     RESUMABLE = ("max_queries", "stop_at_convergence", "nthread", "poll_interval")
@@ -109,30 +160,13 @@ class ExperimentConfig:
         return cls(**(cls.ADDED_LATER | {k: v for k, v in stored.items() if k in known}))
 
     def validated(self) -> ExperimentConfig:
-        """Check every choice (a ValueError naming the bad field and the choices) and resolve defaults."""
-        get_method(self.method)
-        get_task(self.task)
-        training = get_preset(self.preset)
-        if self.annotator not in (*ANNOTATOR_KINDS, "human"):
-            raise ValueError(
-                f"unknown annotator {self.annotator!r}; choose one of: {', '.join(ANNOTATOR_KINDS)}, human"
-            )
+        """Check every setting (a ValueError naming it, with the allowed values) and resolve the defaults that
+        depend on others."""
         threshold = parse_threshold(self.threshold)
-        for name in ("max_queries", "queries_per_iteration"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
-        if not 0 <= self.seed <= SEED_MAX:
-            raise ValueError(f"seed must be in [0, {SEED_MAX}], got {self.seed}")
-        if self.seed_design not in SEED_DESIGNS:
-            raise ValueError(f"unknown seed_design {self.seed_design!r}; choose one of: {', '.join(SEED_DESIGNS)}")
-        if self.seed_queries is not None and self.seed_queries < 0:
-            raise ValueError(f"seed_queries must be at least 0, got {self.seed_queries}")
-        if self.rd_every < 1:
-            raise ValueError(f"rd_every must be at least 1, got {self.rd_every}")
-        if not 0.0 <= self.init_spread <= 1.0:
-            raise ValueError(f"init_spread must be in [0, 1] (action units), got {self.init_spread}")
-        if not 0.0 <= self.beta <= 1.0:
-            raise ValueError(f"beta must be in [0, 1], got {self.beta}")
+        for opt in OPTIONS:
+            if opt.kind != "threshold":
+                opt.check(getattr(self, opt.name))
+        training = get_preset(self.preset)
         seeds = self.seed_policies
         if seeds is None:
             seeds = 10 if training.action_space == "gait" else 0
@@ -149,6 +183,10 @@ class ExperimentConfig:
 
     def to_dict(self) -> dict:
         return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+OPTIONS = options_of(ExperimentConfig)
+"""Every setting of an experiment, in the order the command line's help, the REST schema and the form list them."""
 
 
 def _default_seed_queries(method: str, seed_policies: int, queries_per_iteration: int) -> int:

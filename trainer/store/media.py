@@ -50,6 +50,11 @@ class ExperimentMedia:
         digest = hmac.new(self._clip_key, f"{policy}/{episode}".encode(), hashlib.sha256).hexdigest()[:32]
         return self.folder / "clips" / f"{digest}.webm"
 
+    def batch(self, iteration: int) -> str:
+        """An opaque name of an iteration's batch of queries, for the label page to tell batches apart (its undo
+        ends with the batch) without learning how far the run is."""
+        return hmac.new(self._clip_key, f"batch/{iteration}".encode(), hashlib.sha256).hexdigest()[:16]
+
     @cached_property
     def _clip_key(self) -> bytes:
         """The experiment's secret for clip names, made once and read once per instance (never served: see
