@@ -32,7 +32,7 @@ class Platform:
             "DAPPER_LEASE_SECONDS": "20",
         }
         self.server = subprocess.Popen([sys.executable, "-m", "server.cli", "serve"], env=self.env)
-        self.worker: subprocess.Popen | None = None
+        self.workers: list[subprocess.Popen] = []
         self.http = httpx.Client(base_url=f"http://127.0.0.1:{self.port}", timeout=30)
         for _ in range(200):
             try:
@@ -44,13 +44,22 @@ class Platform:
             self.close()
             raise RuntimeError("server did not come up")
 
-    def start_worker(self) -> None:
-        self.worker = subprocess.Popen(
+    def start_worker(self, worker_id: str | None = None, threads: int | None = None) -> subprocess.Popen:
+        """One more `dapper worker` on the platform's data folder (``DAPPER_WORKER_ID`` and
+        ``DAPPER_WORKER_THREADS`` when given)."""
+        env = dict(self.env)
+        if worker_id is not None:
+            env["DAPPER_WORKER_ID"] = worker_id
+        if threads is not None:
+            env["DAPPER_WORKER_THREADS"] = str(threads)
+        worker = subprocess.Popen(
             [sys.executable, "-m", "trainer.cli", "worker"],
-            env=self.env,
+            env=env,
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
         )
+        self.workers.append(worker)
+        return worker
 
     def experiment(self, **body) -> int:
         body = {"preset": "tiny", "max_queries": 10, "queries_per_iteration": 5, "seed_queries": 0, **body}
@@ -74,9 +83,9 @@ class Platform:
         raise AssertionError(f"timed out; last state {e}")
 
     def close(self) -> None:
-        """Stop both processes; one that ignores TERM for 20 s is killed, so no test leaves a server behind."""
-        for p in (self.worker, self.server):
-            if p is not None and p.poll() is None:
+        """Stop every process; one that ignores TERM for 20 s is killed, so no test leaves a server behind."""
+        for p in (*self.workers, self.server):
+            if p.poll() is None:
                 p.terminate()
                 try:
                     p.wait(timeout=20)

@@ -90,6 +90,8 @@ def next_query(
     experiment = open_experiment(session, experiment_id, code)
     query = lease_next_query(session, experiment_id, annotator, settings.lease_seconds)
     if query is None:
+        if experiment.status == "running":  # someone waits for the worker: the workers serve this one first
+            experiment.annotator_waiting_at = utcnow()
         return Response(status_code=204)
     queries = select(func.count(QueryRow.id)).where(QueryRow.experiment_id == experiment_id)
     in_batch = session.scalar(queries.where(QueryRow.iteration == query.iteration))

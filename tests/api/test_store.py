@@ -8,15 +8,20 @@ from datetime import timedelta
 
 import numpy as np
 import pytest
+from alembic import command
+from alembic.autogenerate import compare_metadata
+from alembic.config import Config
+from alembic.migration import MigrationContext
 from sqlalchemy import func, select
 
 from trainer.annotators.base import Query
 from trainer.store import Database, ExperimentRow, LabelRow, QueryRow
 from trainer.store.annotator import DatabaseAnnotator
 from trainer.store.choices import canonical_label
+from trainer.store.db import ALEMBIC_DIR
 from trainer.store.errors import Conflict, Forbidden, InvalidInput, NotFound, StoreError
 from trainer.store.labels import lease_next_query, submit_label, undo_label
-from trainer.store.models import utcnow
+from trainer.store.models import Base, utcnow
 
 T = 16
 
@@ -55,9 +60,33 @@ def test_migrations_build_the_schema_on_a_real_file(tmp_path):
     con = sqlite3.connect(tmp_path / "dapper.db")
     tables = {r[0] for r in con.execute("select name from sqlite_master where type='table'")}
     assert {"experiments", "iterations", "policies", "clips", "queries", "labels", "annotators"} <= tables
-    assert con.execute("select version_num from alembic_version").fetchone() == ("0001",)
+    assert con.execute("select version_num from alembic_version").fetchone() == ("0002",)
     assert con.execute("pragma journal_mode").fetchone() == ("wal",)
     Database(db.url).dispose()  # migrating again is a no-op
+    # The migrations build what the models say: nothing for autogenerate to add, drop or change.
+    with db.engine.connect() as conn:
+        assert compare_metadata(MigrationContext.configure(conn), Base.metadata) == []
+    db.dispose()
+
+
+def test_a_database_of_the_first_schema_upgrades_with_its_experiments(tmp_path):
+    url = f"sqlite:///{tmp_path / 'dapper.db'}"
+    cfg = Config()
+    cfg.set_main_option("script_location", str(ALEMBIC_DIR))
+    cfg.set_main_option("sqlalchemy.url", url)
+    command.upgrade(cfg, "0001")
+    con = sqlite3.connect(tmp_path / "dapper.db")
+    con.execute(
+        "insert into experiments (name, task, method, annotator, threshold, preset, seed, max_queries, config, status,"
+        " phase, progress, iteration, created_at, updated_at) values ('old', 'posture', 'dapper', 'human', 0.3,"
+        " 'fast', 0, 10, '{}', 'running', '', 0, 0, '2026-12-01 00:00:00', '2026-12-01 00:00:00')"
+    )
+    con.commit()
+    con.close()
+    db = Database(url)  # a worker or server of this version migrates on start
+    with db.session() as s:
+        row = s.scalar(select(ExperimentRow))
+        assert (row.name, row.status, row.served_at, row.annotator_waiting_at) == ("old", "running", None, None)
     db.dispose()
 
 

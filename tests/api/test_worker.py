@@ -11,6 +11,7 @@ import time
 from dataclasses import dataclass, field
 from datetime import timedelta
 
+import numpy as np
 import pytest
 from sqlalchemy import func, select
 
@@ -21,8 +22,10 @@ from trainer.loop.progress import Phase
 from trainer.preference.archive import ArchiveEntry, PolicyArchive, seed_policy
 from trainer.preference.commands import seed_commands
 from trainer.rl.evaluate import generate_trajectories
+from trainer.store.annotator import DatabaseAnnotator
 from trainer.store.choices import canonical_label, choice_for
 from trainer.store.db import Database
+from trainer.store.labels import get_annotator, lease_query, submit_label
 from trainer.store.media import ExperimentMedia, MediaLayout
 from trainer.store.models import (
     AnnotatorRow,
@@ -33,13 +36,14 @@ from trainer.store.models import (
     PolicyRow,
     QueryRow,
     experiment_row,
+    utcnow,
 )
 from trainer.store.settings import Settings
 from trainer.worker import Interrupted, Worker
 from trainer.worker.annotator import PlatformAnnotator
-from trainer.worker.claims import HEARTBEAT_TIMEOUT, claim, release
+from trainer.worker.claims import HEARTBEAT_TIMEOUT, Heartbeat, claim, others_need_a_worker, release
 from trainer.worker.mirror import mirror_run
-from trainer.worker.progress import ProgressReporter, eta_s
+from trainer.worker.progress import TURN, ProgressReporter, eta_s
 from trainer.worker.reference import ensure_reference
 from trainer.worker.worker import loop_progress
 
@@ -128,6 +132,58 @@ def test_a_silent_claim_is_taken_over_and_a_fresh_one_is_not(db):
     set_fields(db, eid, heartbeat_at=experiment(db, eid).heartbeat_at - HEARTBEAT_TIMEOUT)
     assert claim(db, "b") == eid
     assert experiment(db, eid).worker == "b"
+
+
+def test_workers_take_turns_and_serve_a_waiting_annotator_first(db):
+    a, b, c = (new_experiment(db) for _ in range(3))
+    assert (claim(db, "w1"), claim(db, "w2")) == (a, b)  # none served yet: the oldest first
+    assert others_need_a_worker(db, a, "w1") and others_need_a_worker(db, b, "w2")  # c waits
+    release(db, a, "w1")  # w1's turn with a is over
+    assert claim(db, "w1") == c  # c was never served, a just was
+    release(db, b, "w2")
+    assert claim(db, "w2") == a  # a was served before b
+    release(db, c, "w1")
+    set_fields(db, b, annotator_waiting_at=utcnow())  # someone sits on b's label page with nothing to answer
+    assert claim(db, "w1") == b  # served last, but first now
+
+    # While c's batch is out with people, c needs no worker; with its last label in, it does.
+    f = np.tile([45.0, 0.0, 0.4, 50.0, 50.0, 0.0], (16, 1))
+    DatabaseAnnotator(db, c, seed=0).request([Query(0, 1, "seed-00", 0, "it-0001", 0, f, f)])
+    set_fields(db, c, phase=Phase.WAITING_FOR_LABELS)
+    assert not others_need_a_worker(db, b, "w1") and claim(db, "w3") is None
+    with db.session() as s:
+        query = s.scalar(select(QueryRow).where(QueryRow.experiment_id == c))
+        lease_query(query, get_annotator(s, "ann"), 60.0)
+        submit_label(s, query.id, "ann", "left")
+    assert others_need_a_worker(db, b, "w1") and claim(db, "w3") == c
+
+
+def test_a_turn_ends_between_iterations_or_while_waiting_for_people_when_another_needs_the_worker(db):
+    a = new_experiment(db)
+    assert claim(db, "w1") == a
+    reporter = ProgressReporter(db, a, "w1")
+    reporter.report(Phase.ITERATION_DONE, force=True)  # alone: it goes on
+    new_experiment(db)
+    reporter.report(Phase.POLICY_LEARNING, force=True)  # mid-iteration: it goes on
+    with pytest.raises(Interrupted, match=TURN):
+        reporter.report(Phase.ITERATION_DONE, force=True)
+    with pytest.raises(Interrupted, match=TURN):
+        reporter.report(Phase.WAITING_FOR_LABELS, force=True)
+    ProgressReporter(db, a).report(Phase.ITERATION_DONE, force=True)  # no worker id: never hands over
+
+
+def test_the_heartbeat_keeps_a_working_claim_alive_between_progress_reports(db):
+    eid = new_experiment(db)
+    claim(db, "a")
+    long_ago = experiment(db, eid).heartbeat_at - 2 * HEARTBEAT_TIMEOUT
+    set_fields(db, eid, heartbeat_at=long_ago)  # as after a long phase that reported nothing
+    with Heartbeat(db, eid, "a", interval_s=0.05):
+        time.sleep(0.3)
+    assert experiment(db, eid).heartbeat_at > long_ago + HEARTBEAT_TIMEOUT and claim(db, "b") is None
+    set_fields(db, eid, worker="b", heartbeat_at=long_ago)
+    with Heartbeat(db, eid, "a", interval_s=0.05):  # a claim that is no longer a's is not a's to keep alive
+        time.sleep(0.3)
+    assert experiment(db, eid).heartbeat_at == long_ago
 
 
 def test_release_frees_only_ones_own_claim_and_records_the_outcome(db):

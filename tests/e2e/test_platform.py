@@ -12,6 +12,10 @@ import time
 import httpx
 from live_platform import AUTH, free_port
 
+from trainer.store.db import Database
+from trainer.store.models import ExperimentRow
+from trainer.store.settings import Settings
+
 
 def test_headless_experiment_through_the_database(platform, tmp_path):
     platform.start_worker()
@@ -61,8 +65,8 @@ def test_annotators_over_http_and_a_killed_worker(platform):
         t.start()
     try:
         platform.wait(eid, lambda e: e["metrics"]["iterations"] >= 1, timeout=300)
-        platform.worker.send_signal(signal.SIGKILL)
-        platform.worker.wait()
+        platform.workers[-1].send_signal(signal.SIGKILL)
+        platform.workers[-1].wait()
         platform.start_worker()
         e = platform.wait(eid, lambda e: e["status"] == "finished", timeout=400)
     finally:
@@ -76,6 +80,44 @@ def test_annotators_over_http_and_a_killed_worker(platform):
     assert sorted(set(served)) == sorted(q["id"] for q in queries)  # every query reached an annotator
     r = platform.http.get(f"/api/v1/experiments/{eid}/queries/next", params={"annotator": "late"})
     assert r.status_code == 409 and "finished" in r.json()["detail"]
+
+
+def test_two_workers_take_turns_over_three_experiments(platform):
+    """With more running experiments than workers, none runs to its end while another waits for a worker, and
+    the one whose labels are out with a person does not hold a worker while it waits for them."""
+    scripted = [platform.experiment(annotator="simulated", max_queries=15) for _ in range(2)]  # 3 iterations
+    human = platform.experiment(annotator="human")  # 2 iterations
+    for k in range(2):
+        platform.start_worker(worker_id=f"w{k}", threads=1)
+    stop = threading.Event()
+    answered: list[int] = []
+
+    def person() -> None:
+        with httpx.Client(base_url=platform.http.base_url, timeout=30) as http:
+            while not stop.is_set():
+                r = http.get(f"/api/v1/experiments/{human}/queries/next", params={"annotator": "pat"})
+                if r.status_code != 200:
+                    stop.wait(0.5)
+                    continue
+                q = r.json()["query_id"]
+                http.post(f"/api/v1/queries/{q}/label", json={"choice": "left", "annotator": "pat"})
+                answered.append(q)
+
+    thread = threading.Thread(target=person)
+    thread.start()
+    try:
+        for eid in (*scripted, human):
+            platform.wait(eid, lambda e: e["status"] == "finished", timeout=600)
+    finally:
+        stop.set()
+        thread.join()
+    db = Database(Settings(data_dir=platform.env["DAPPER_DATA_DIR"]).url)
+    with db.session() as s:
+        done = {eid: [it.created_at for it in s.get(ExperimentRow, eid).iterations] for eid in (*scripted, human)}
+    db.dispose()
+    assert [len(done[eid]) for eid in (*scripted, human)] == [3, 3, 2] and len(answered) == 10
+    first_finish = min(done[eid][-1] for eid in scripted)
+    assert all(stamps[0] < first_finish for stamps in done.values()), done  # everyone had a turn before that
 
 
 def test_dapper_up_runs_a_headless_experiment_and_stops_cleanly(tmp_path):

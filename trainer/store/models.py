@@ -70,6 +70,10 @@ class ExperimentRow(Base):
     worker: Mapped[str | None] = mapped_column(String(200), nullable=True)
     """Id of the worker process that holds the experiment; None when no worker does."""
     heartbeat_at: Mapped[datetime | None] = mapped_column(UTCDateTime(), nullable=True)
+    served_at: Mapped[datetime | None] = mapped_column(UTCDateTime(), nullable=True)
+    """When a worker last took the experiment up: workers take turns, the longest unserved first."""
+    annotator_waiting_at: Mapped[datetime | None] = mapped_column(UTCDateTime(), nullable=True)
+    """When an annotator on its label page last found nothing to answer: such an experiment is served first."""
     created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
     updated_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow, onupdate=utcnow)
 

@@ -20,6 +20,9 @@ class Settings(BaseSettings):
     """Bearer token of the researcher endpoints; generated into ``data_dir/api_token`` on first start if unset."""
     lease_seconds: float = 300.0
     """How long a query stays leased to an annotator who opened it without answering."""
+    worker_threads: int | None = None
+    """Physics threads of each of this host's worker processes (``nthread``); default every core. Several workers
+    on one host share its cores: give each its part."""
     host: str = "127.0.0.1"
     port: int = 8000
 

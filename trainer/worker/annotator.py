@@ -58,7 +58,7 @@ class PlatformAnnotator(DatabaseAnnotator):
         if not path.exists():
             bank = self.bank(policy)
             qpos = bank["qpos"][episode][: int(bank["length"][episode])]
-            tmp = path.with_name(path.stem + ".tmp.webm")
+            tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.webm")
             render_clip(qpos.astype(np.float64), tmp, width=CLIP_SIZE[0], height=CLIP_SIZE[1])
             os.replace(tmp, path)
         return self.files.relative(path)

@@ -1,7 +1,8 @@
 """Phase, progress and ETA of the experiment a worker runs, written to its row; the writes double as heartbeat.
 
 Reports go out at most once a second (a new phase at once), so a fast loop does not hold the database's write
-lock. Each one reads the status back: a researcher's pause or stop surfaces as ``Interrupted`` in the loop.
+lock. Each one reads the status back: a researcher's pause or stop surfaces as ``Interrupted`` in the loop, and so
+does the end of a worker's turn (``claims``).
 """
 
 from __future__ import annotations
@@ -11,12 +12,17 @@ import time
 from trainer.loop.progress import Phase
 from trainer.store.db import Database
 from trainer.store.models import ExperimentRow, utcnow
+from trainer.worker.claims import others_need_a_worker
 
 REPORT_INTERVAL_S = 1.0
+TURN_ENDS = (Phase.ITERATION_DONE, Phase.WAITING_FOR_LABELS)
+"""Where a worker may hand its experiment over: between iterations, and while it only waits for people."""
+TURN = "turn"
 
 
 class Interrupted(Exception):
-    """The experiment was paused or stopped while the loop was working; the argument is its status."""
+    """The experiment was paused or stopped while the loop was working, or another needs the worker more; the
+    argument is its status, or ``TURN``."""
 
 
 def eta_s(elapsed_s: float, done: float) -> float:
@@ -27,9 +33,13 @@ def eta_s(elapsed_s: float, done: float) -> float:
 class ProgressReporter:
     """Publishes one experiment's progress and tells the loop to stop when the experiment no longer runs."""
 
-    def __init__(self, db: Database, experiment_id: int, interval_s: float = REPORT_INTERVAL_S) -> None:
+    def __init__(
+        self, db: Database, experiment_id: int, worker_id: str | None = None, interval_s: float = REPORT_INTERVAL_S
+    ) -> None:
+        """With a ``worker_id``, the worker takes turns with others (``TURN_ENDS``); without, it never hands over."""
         self.db = db
         self.experiment_id = experiment_id
+        self.worker_id = worker_id
         self.interval_s = interval_s
         self._phase = ""
         self._phase_since = time.monotonic()
@@ -53,7 +63,7 @@ class ProgressReporter:
         force: bool = False,
     ) -> None:
         """Publish progress (None keeps the stored share) and raise ``Interrupted`` if the experiment was paused
-        or stopped."""
+        or stopped, or if its turn is over."""
         if phase != self._phase:
             self._phase, self._phase_since = phase, time.monotonic()
             force = True
@@ -71,6 +81,8 @@ class ProgressReporter:
             status = row.status
         if status != "running":
             raise Interrupted(status)
+        if self.worker_id and phase in TURN_ENDS and others_need_a_worker(self.db, self.experiment_id, self.worker_id):
+            raise Interrupted(TURN)
 
     def finished(self) -> None:
         """The run is complete: the last phase, all of it done."""

@@ -1,4 +1,5 @@
-"""The worker process: claims running experiments one at a time and runs the loop of each against the database."""
+"""The worker process: claims running experiments one at a time and runs the loop of each against the database,
+taking turns with the others (``claims``)."""
 
 from __future__ import annotations
 
@@ -6,6 +7,7 @@ import os
 import socket
 import time
 import traceback
+from dataclasses import replace
 
 from trainer.loop.config import ExperimentConfig
 from trainer.loop.experiment import Experiment
@@ -15,7 +17,7 @@ from trainer.store.media import ExperimentMedia, MediaLayout
 from trainer.store.models import ExperimentRow
 from trainer.store.settings import Settings
 from trainer.worker.annotator import PlatformAnnotator
-from trainer.worker.claims import claim, release
+from trainer.worker.claims import Heartbeat, claim, release
 from trainer.worker.mirror import LoopOutput, mirror_run
 from trainer.worker.progress import Interrupted, ProgressReporter
 from trainer.worker.reference import ensure_reference
@@ -52,26 +54,30 @@ class Worker:
         return claim(self.db, self.id)
 
     def run_experiment(self, experiment_id: int) -> str:
-        """Work on one claimed experiment until it finishes, is paused or stopped, or fails; returns its status."""
+        """Work on one claimed experiment until it finishes, is paused or stopped, fails or its turn ends; returns
+        its status, or ``TURN``."""
         files = self.layout.experiment(experiment_id)
-        reporter = ProgressReporter(self.db, experiment_id)
+        reporter = ProgressReporter(self.db, experiment_id, self.id)
         with self.db.session() as s:
             cfg = ExperimentConfig(**s.get(ExperimentRow, experiment_id).config)
-        try:
-            ensure_reference(self.db, files, cfg, reporter)
-            loop = Experiment(cfg, files.run_dir)
-            loop.annotator = PlatformAnnotator(self.db, files, loop.cfg, loop.archive.bank, reporter.report)
-            loop.progress = loop_progress(self.db, files, loop, reporter)
-            mirror_run(self.db, files, loop)
-            loop.run()
-            mirror_run(self.db, files, loop)
-        except Interrupted as why:
-            release(self.db, experiment_id, self.id)
-            return str(why)
-        except Exception as err:  # the experiment fails, the worker goes on with the next one
-            traceback.print_exc()
-            release(self.db, experiment_id, self.id, "failed", f"{type(err).__name__}: {err}")
-            return "failed"
+        if self.settings.worker_threads is not None:
+            cfg = replace(cfg, nthread=self.settings.worker_threads)
+        with Heartbeat(self.db, experiment_id, self.id):
+            try:
+                ensure_reference(self.db, files, cfg, reporter)
+                loop = Experiment(cfg, files.run_dir)
+                loop.annotator = PlatformAnnotator(self.db, files, loop.cfg, loop.archive.bank, reporter.report)
+                loop.progress = loop_progress(self.db, files, loop, reporter)
+                mirror_run(self.db, files, loop)
+                loop.run()
+                mirror_run(self.db, files, loop)
+            except Interrupted as why:
+                release(self.db, experiment_id, self.id)
+                return str(why)
+            except Exception as err:  # the experiment fails, the worker goes on with the next one
+                traceback.print_exc()
+                release(self.db, experiment_id, self.id, "failed", f"{type(err).__name__}: {err}")
+                return "failed"
         reporter.finished()
         release(self.db, experiment_id, self.id, "finished")
         return "finished"
