@@ -13,7 +13,14 @@ from trainer.loop.options import RUN, Option
 ExperimentAction = Literal["start", "pause", "resume", "stop"]
 
 
-PYTHON_TYPES: dict[str, object] = {"int": int, "float": float, "bool": bool, "str": str, "threshold": str | float}
+PYTHON_TYPES: dict[str, object] = {
+    "int": int,
+    "float": float,
+    "bool": bool,
+    "str": str,
+    "threshold": str | float,
+    "targets": dict[str, float],
+}
 
 API_OPTIONS = tuple(opt for opt in OPTIONS if opt.group != RUN)
 """The settings the REST API and the form offer: all but how a run uses its machine, which the worker decides."""
@@ -24,7 +31,7 @@ def _option_field(opt: Option) -> tuple[object, object]:
     and checked by ``ExperimentConfig.validated``, so that the API refuses a value with the command line's words."""
     extra: dict[str, object] = {}
     if opt.choices:
-        extra["enum"] = list(opt.choices)
+        extra["examples" if opt.open_choices else "enum"] = list(opt.choices)
     if opt.minimum is not None:
         extra["minimum"] = opt.minimum
     if opt.maximum is not None:
@@ -40,6 +47,11 @@ class _Create(BaseModel):
 
     name: str = Field("", max_length=200)
     access_code: str | None = Field(None, max_length=100)
+    instructions: str = Field(
+        "",
+        max_length=5000,
+        description="What the annotators read before their first query and on demand; plain text (line breaks kept)",
+    )
 
     def config(self) -> ExperimentConfig:
         """The validated configuration this request asks for (a ValueError naming a bad setting)."""
@@ -84,6 +96,8 @@ class ExperimentOut(ProgressOut):
     max_queries: int
     config: dict
     """Every setting of the run, defaults resolved (``ExperimentConfig``)."""
+    instructions: str = ""
+    """What the annotators are told, as plain text."""
     created_at: datetime
     updated_at: datetime
     metrics: dict = {}
@@ -102,6 +116,8 @@ class AnnotationState(ProgressOut):
     """Queries free to take now."""
     answered_total: int
     max_queries: int
+    instructions: str = ""
+    """The researcher's instructions to the annotators, plain text: the page shows them as text, never as HTML."""
 
 
 class IterationOut(BaseModel):
@@ -132,6 +148,19 @@ class ReleaseOut(BaseModel):
     query_id: int
     released: bool
     """False when the lease had already ended or was someone else's."""
+
+
+class SkipIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    annotator: str = Field(min_length=1, max_length=100)
+    code: str | None = None
+
+
+class SkipOut(BaseModel):
+    query_id: int
+    skipped: bool
+    """False for a repeat: this annotator had skipped the query already and no longer held it."""
 
 
 class ReferenceOut(BaseModel):

@@ -7,9 +7,9 @@ import json
 import sys
 from pathlib import Path
 
-from trainer.features.tasks import TASKS
+from trainer.features.tasks import TASKS, load_task_file
 from trainer.loop.config import OPTIONS, ExperimentConfig
-from trainer.loop.options import ADVANCED, BASIC, RUN
+from trainer.loop.options import ADVANCED, BASIC, RUN, parse_targets
 from trainer.rl.config import PRESETS, TARGET_REWARDS
 
 GROUP_TITLES = {
@@ -26,19 +26,26 @@ def add_experiment_options(p: argparse.ArgumentParser, skip: tuple[str, ...] = (
     for opt in OPTIONS:
         if opt.name in skip:
             continue
-        text = opt.help + (f"; one of: {', '.join(opt.choices)}" if opt.choices else "")
+        text = opt.help + (
+            f"; {'e.g.' if opt.open_choices else 'one of:'} {', '.join(opt.choices)}" if opt.choices else ""
+        )
         shown = ("on" if opt.default else "off") if opt.kind == "bool" else (opt.none_means or opt.default)
         kwargs: dict = {"default": opt.default, "help": f"{text} (default: {shown})"}
         if opt.kind == "bool":
             kwargs["action"] = argparse.BooleanOptionalAction
-        elif opt.kind in ("int", "float"):
-            kwargs["type"] = int if opt.kind == "int" else float
+        elif opt.kind in ("int", "float", "targets"):
+            kwargs["type"] = {"int": int, "float": float, "targets": parse_targets}[opt.kind]
         groups[opt.group].add_argument(opt.flag, **kwargs)
 
 
 def experiment_config(args: argparse.Namespace, **fields: object) -> ExperimentConfig:
     """The validated config the flags of ``add_experiment_options`` name, with ``fields`` on top."""
     given = {opt.name: getattr(args, opt.name) for opt in OPTIONS if hasattr(args, opt.name)}
+    if str(given.get("task", "")).endswith(".toml"):  # a task file: its name and targets (docs/tasks.md)
+        if given.get("targets") is not None:
+            raise ValueError("give the targets in the task file or with --targets, not both")
+        task = load_task_file(Path(given["task"]))
+        given |= {"task": task.name, "targets": task.targets}
     return ExperimentConfig(**(given | fields)).validated()
 
 
@@ -99,6 +106,16 @@ def build_parser() -> tuple[argparse.ArgumentParser, argparse._SubParsersAction]
     view.add_argument("--episode", type=int, default=0, help="episode of the policy's trajectory bank (default 0)")
     view.add_argument("--host", default="127.0.0.1")
     view.add_argument("--port", type=int, default=8080, help="default 8080; 0 picks a free port, a busy one the next")
+    export = sub.add_parser("export", help="write a policy of the database as ONNX or as its TorchScript file")
+    export.add_argument("--experiment", type=int, required=True, help="experiment id")
+    export.add_argument("--policy", type=int, required=True, help="policy id, as /api/v1/experiments/ID/policies lists")
+    export.add_argument("--format", default="onnx", help="onnx or torchscript (default onnx)")
+    export.add_argument("--out", type=Path, default=None, help="file to write (default: experiment_ID_KEY.onnx or .pt)")
+    export.add_argument(
+        "--check",
+        action="store_true",
+        help="print how far the ONNX file's actions are from the policy's on recorded observations (needs onnxruntime)",
+    )
     return parser, sub
 
 
@@ -144,6 +161,33 @@ def _seeds(text: str) -> list[int]:
     return seeds
 
 
+def _export(args: argparse.Namespace) -> None:
+    from importlib.util import find_spec
+
+    from trainer.export import (
+        check_format,
+        export_policy,
+        find_policy,
+        load_policy,
+        onnx_difference,
+        record_observations,
+    )
+    from trainer.store.settings import Settings
+
+    fmt = check_format(args.format)
+    if args.check and fmt != "onnx":
+        raise ValueError("--check compares an ONNX file with its policy: use --format onnx")
+    if args.check and find_spec("onnxruntime") is None:
+        raise ValueError("--check runs the ONNX file with onnxruntime: pip install onnxruntime")
+    stored = find_policy(Settings(), args.experiment, args.policy)
+    out = export_policy(stored.checkpoint, fmt, args.out or Path(stored.filename(fmt)))
+    print(out)
+    if args.check:
+        policy = load_policy(stored.checkpoint)
+        obs = record_observations(policy)
+        print(f"max |ONNX - TorchScript| = {onnx_difference(out, policy, obs):.3g} on {len(obs)} recorded observations")
+
+
 def run_command(args: argparse.Namespace) -> None:
     """Carry out one of the trainer's commands; ValueError for bad input."""
     if args.command == "bench" and args.bench == "train":
@@ -187,6 +231,8 @@ def run_command(args: argparse.Namespace) -> None:
         from trainer.viewer import view
 
         view(args.experiment, args.policy, args.episode, args.host, args.port)
+    elif args.command == "export":
+        _export(args)
 
 
 def guarded(action, args: argparse.Namespace) -> int:

@@ -82,8 +82,10 @@
     });
   }
 
-  function drawFeatures(policies, task) {
-    const targets = CATALOGUE.tasks[task];
+  /* A task of one's own carries its targets in the experiment's config; the paper's come from the catalogue. */
+  const taskTargets = (experiment) => experiment.config.targets || CATALOGUE.tasks[experiment.task];
+
+  function drawFeatures(policies, targets) {
     const names = Object.keys(targets);
     const [a, b] = names.length > 1 ? names : [names[0], names[0]];
     const fa = CATALOGUE.features[a];
@@ -202,9 +204,9 @@
         get(`${api}/policies`),
         get(`${api}/queries`),
       ]);
-      const names = Object.keys(CATALOGUE.tasks[experiment.task]);
+      const names = Object.keys(taskTargets(experiment));
       drawCurves(iterations);
-      drawFeatures(policies, experiment.task);
+      drawFeatures(policies, taskTargets(experiment));
       drawQueries(queries, names);
       drawPolicies(policies, names);
       seen = key;

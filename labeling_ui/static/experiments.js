@@ -29,10 +29,26 @@
     );
   }
 
+  /* "body_height=50, body_incline=2" as {feature: f*}; a part that is not feature=number goes as text, for the
+     server to refuse with its message. */
+  function targets(text) {
+    const out = {};
+    for (const part of text.split(",").map((p) => p.trim()).filter(Boolean)) {
+      const [name, value] = part.split("=").map((p) => p.trim());
+      if (value === undefined || value === "" || isNaN(Number(value))) return text;
+      out[name] = Number(value);
+    }
+    return out;
+  }
+
   async function create(ev) {
     ev.preventDefault();
     const form = ev.target;
-    const body = { name: form.elements.name.value, access_code: form.elements.access_code.value || null };
+    const body = {
+      name: form.elements.name.value,
+      access_code: form.elements.access_code.value || null,
+      instructions: form.elements.instructions.value,
+    };
     // Each setting's input says its kind; an empty number is null, the server's "default".
     for (const input of form.querySelectorAll("[data-kind]")) {
       const v = input.value.trim();
@@ -40,6 +56,7 @@
       if (kind === "bool") body[input.name] = input.checked;
       else if (kind === "int" || kind === "float") body[input.name] = v === "" ? null : Number(v);
       else if (kind === "threshold") body[input.name] = v !== "" && !isNaN(Number(v)) ? Number(v) : v;
+      else if (kind === "targets") body[input.name] = v === "" ? null : targets(v);
       else body[input.name] = v;
     }
     const r = await dapper.researcher("POST", "/api/v1/experiments", body).catch(() => ({ status: 0, data: null }));

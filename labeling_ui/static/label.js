@@ -1,5 +1,6 @@
 "use strict";
-/* The annotator's page: lease a query, play the three clips in sync, send the answer, undo, wait for the trainer. */
+/* The annotator's page: the researcher's instructions, lease a query, play, pause and scrub the three clips in sync,
+   send the answer, skip, undo, wait for the trainer. */
 (() => {
   const $ = (id) => document.getElementById(id);
   const EID = Number($("label-app").dataset.experiment);
@@ -18,6 +19,12 @@
   let current = null; // the query on screen (NextQuery of the API)
   let lastAnswered = null; // {id, batch} of the answer that can still be undone
   let busy = false;
+  let playing = false; // the clips play unless the annotator paused them
+  let dragging = false; // the scrub bar is held: it follows the pointer, not the clips
+  let instructions = ""; // the researcher's, as plain text
+  const READ_KEY = `dapper.instructions.${EID}`; // who has read them (their name), in this browser
+  const SKIPPED_KEY = `dapper.skipped.${EID}`;
+  const skipped = new Set(JSON.parse(sessionStorage.getItem(SKIPPED_KEY) || "[]"));
   let events = null;
   let fallback = null;
 
@@ -25,6 +32,7 @@
 
   function show(screen) {
     for (const id of ["name-screen", "status-screen", "query-screen"]) $(id).hidden = id !== screen;
+    if (screen !== "query-screen") setPlaying(false);
   }
 
   function toast(text) {
@@ -41,18 +49,73 @@
     return p.toString();
   }
 
-  /* ---- clips in sync: they start together, and when every clip has ended all restart at once ---- */
+  /* ---- clips in sync: they start, pause and seek together, and when every clip has ended all restart at once ---- */
   function active() {
     return Object.values(videos).filter((v) => !v.hidden && v.getAttribute("src"));
   }
 
   function restartAll() {
-    for (const v of active()) {
-      v.currentTime = 0;
+    setPlaying(true, true);
+  }
+
+  function setPlaying(on, fromStart = false) {
+    playing = on;
+    const clips = active();
+    const restart = on && (fromStart || (clips.length > 0 && clips.every((v) => v.ended)));
+    for (const v of clips) {
+      if (!on) {
+        v.pause();
+        continue;
+      }
+      if (restart) v.currentTime = 0;
+      else if (v.ended) continue; // a shorter clip that has ended waits at its end for the others
       v.playbackRate = speed;
       v.play().catch(() => {});
     }
+    $("play-text").textContent = on ? "Pause" : "Play";
   }
+
+  function timed(v) {
+    return Number.isFinite(v.duration) && v.duration > 0;
+  }
+
+  /* The longest clip keeps the time the scrub bar shows. */
+  function leader() {
+    return active()
+      .filter(timed)
+      .reduce((a, b) => (a && a.duration >= b.duration ? a : b), null);
+  }
+
+  /* Every clip to the same fraction of its length: the same time for clips of one length. */
+  function seekAll(fraction) {
+    for (const v of active().filter(timed)) v.currentTime = Math.min(fraction, 0.999) * v.duration;
+    if (playing) for (const v of active()) if (v.paused) v.play().catch(() => {});
+    follow();
+  }
+
+  /* The scrub bar and clock follow playback; a clip of the leader's length that drifted is put back in step. */
+  function follow() {
+    const lead = leader();
+    const t = lead ? lead.currentTime : 0;
+    const d = lead ? lead.duration : 0;
+    if (!dragging) $("scrub").value = String(d ? Math.round((1000 * t) / d) : 0);
+    const text = `${t.toFixed(1)} / ${d.toFixed(1)} s`;
+    if ($("clock").textContent !== text) {
+      $("clock").textContent = text;
+      $("scrub").setAttribute("aria-valuetext", `${t.toFixed(1)} of ${d.toFixed(1)} seconds`);
+    }
+    if (!lead || !playing || lead.paused || lead.seeking) return;
+    for (const v of active()) {
+      if (v === lead || v.paused || v.seeking || !timed(v) || Math.abs(v.duration - d) > 0.1) continue;
+      if (Math.abs(v.currentTime - t) > 0.3) v.currentTime = t;
+    }
+  }
+
+  function frame() {
+    if (!$("query-screen").hidden) follow();
+    requestAnimationFrame(frame);
+  }
+  requestAnimationFrame(frame);
 
   function loaded(v) {
     return new Promise((resolve) => {
@@ -66,7 +129,7 @@
 
   for (const v of Object.values(videos)) {
     v.addEventListener("ended", () => {
-      if (active().every((x) => x.ended)) restartAll();
+      if (playing && active().every((x) => x.ended)) restartAll();
     });
   }
 
@@ -89,7 +152,7 @@
 
   /* ---- the query on screen ---- */
   function setAnswering(enabled) {
-    for (const b of document.querySelectorAll(".answer")) b.disabled = !enabled;
+    for (const b of document.querySelectorAll(".answer, #skip")) b.disabled = !enabled;
   }
 
   function showQuery(q) {
@@ -104,6 +167,7 @@
     $("total-progress").textContent = `All answers: ${q.answered_total} of ${q.max_queries}`;
     setAnswering(true);
     showClips(q);
+    if (skipped.has(q.query_id)) toast("Only clips you skipped are left: here is one of them again.");
   }
 
   async function next() {
@@ -147,6 +211,35 @@
       }
     } catch {
       toast("Connection lost: the answer was not saved, please answer again.");
+      busy = false;
+      setAnswering(true);
+      return;
+    }
+    current = null;
+    busy = false;
+    next();
+  }
+
+  /* Skip: the query goes back unanswered (not "Can't decide", which is an answer); others come first for us. */
+  async function skip() {
+    if (!current || busy) return;
+    const q = current;
+    busy = true;
+    setAnswering(false);
+    try {
+      const r = await dapper.request("POST", `/api/v1/queries/${q.query_id}/skip`, {
+        annotator: name,
+        code: code || null,
+      });
+      if (r.status === 200) {
+        skipped.add(q.query_id);
+        sessionStorage.setItem(SKIPPED_KEY, JSON.stringify([...skipped]));
+        toast("Skipped: handed back unanswered.");
+      } else {
+        toast(`Not skipped: ${dapper.detail(r)}`);
+      }
+    } catch {
+      toast("Connection lost: nothing was skipped.");
       busy = false;
       setAnswering(true);
       return;
@@ -207,6 +300,7 @@
   }
 
   function onState(state) {
+    setInstructions(state.instructions);
     if (!state.human) {
       const text = state.scripted_text;
       return fatal("Nothing to label here", `${text[0].toUpperCase()}${text.slice(1)}.`);
@@ -239,6 +333,52 @@
     $("waiting").hidden = true;
   }
 
+  /* ---- the researcher's instructions: before the first query, and on demand (I or ?) ---- */
+  let resumeAfter = false;
+  let startAfter = false;
+
+  function setInstructions(text) {
+    instructions = text || "";
+    $("instructions-text").textContent = instructions; // plain text, never HTML
+    $("instructions-button").hidden = !instructions;
+  }
+
+  function openInstructions(first = false) {
+    if (!instructions || $("instructions").open) return;
+    startAfter = first;
+    resumeAfter = !first && playing;
+    if (resumeAfter) setPlaying(false);
+    $("instructions-close").textContent = first ? "Start" : "Back to the clips";
+    $("instructions").showModal();
+  }
+
+  $("instructions").addEventListener("close", () => {
+    if (startAfter) {
+      startAfter = false;
+      localStorage.setItem(READ_KEY, name);
+      next();
+    } else if (resumeAfter && !$("query-screen").hidden) {
+      setPlaying(true);
+    }
+  });
+  $("instructions-button").addEventListener("click", () => openInstructions());
+
+  /* The instructions come first, once per annotator and experiment in this browser; then the clips. */
+  async function begin() {
+    const r = await dapper.request("GET", `${api}/annotation?${query()}`).catch(() => null);
+    if (r && r.status === 200) {
+      setInstructions(r.data.instructions);
+      if (instructions && localStorage.getItem(READ_KEY) !== name) {
+        show("status-screen");
+        $("status-title").textContent = "Welcome";
+        $("status-text").textContent = "Please read the instructions first.";
+        $("waiting").hidden = true;
+        return openInstructions(true);
+      }
+    }
+    next();
+  }
+
   /* ---- who is answering ---- */
   function askName(message = "", needCode = false) {
     stopListening();
@@ -258,13 +398,26 @@
     localStorage.setItem("dapper.annotator", name);
     localStorage.setItem(`dapper.code.${EID}`, code);
     $("who").textContent = `Answering as ${name}`;
-    next();
+    begin();
   });
   $("change-name").addEventListener("click", () => askName());
 
   /* ---- controls ---- */
   for (const b of document.querySelectorAll(".answer")) b.addEventListener("click", () => answer(b.dataset.choice));
   $("undo").addEventListener("click", undo);
+  $("skip").addEventListener("click", skip);
+  $("play").addEventListener("click", () => setPlaying(!playing));
+  $("scrub").addEventListener("input", () => seekAll(Number($("scrub").value) / 1000));
+  $("scrub").addEventListener("pointerdown", () => {
+    dragging = true;
+    // Once the pointer lets go, the keys answer again instead of moving the bar (keyboard users keep its focus).
+    window.addEventListener("pointerup", () => ((dragging = false), $("scrub").blur()), { once: true });
+  });
+  // A button pressed with the mouse gives its focus back, so that Space plays and pauses instead of pressing it again.
+  $("query-screen").addEventListener("click", (ev) => {
+    const b = ev.target.closest("button");
+    if (b && ev.detail > 0) b.blur();
+  });
   $("replay").addEventListener("click", restartAll);
   $("speed").value = String(speed);
   $("speed").addEventListener("change", () => {
@@ -282,11 +435,32 @@
   $("shortcuts").addEventListener("change", () => setShortcuts($("shortcuts").checked));
   setShortcuts(shortcuts);
 
+  // Space belongs to a focused control that uses it; the scrub bar does not.
+  const OWNS_SPACE = "button, a[href], input:not([type=range]), select, textarea, summary, [contenteditable]";
+
   document.addEventListener("keydown", (ev) => {
-    if (!shortcuts || ev.altKey || ev.ctrlKey || ev.metaKey || ev.shiftKey) return;
+    if ($("instructions").open) return; // the dialog's own keys: Escape or Enter closes it
+    if (!shortcuts || ev.altKey || ev.ctrlKey || ev.metaKey) return;
+    if (ev.key === " " && !ev.shiftKey && !$("query-screen").hidden && !ev.target.matches(OWNS_SPACE)) {
+      ev.preventDefault(); // not a page scroll
+      if (!ev.repeat) setPlaying(!playing);
+      return;
+    }
     if (ev.target.matches("input:not([type=checkbox]), select, textarea")) return;
+    const key = ev.key.length === 1 ? ev.key.toLowerCase() : ev.key;
+    if (key === "?" || (key === "i" && !ev.shiftKey)) {
+      if (!instructions || ev.repeat) return;
+      ev.preventDefault();
+      return openInstructions();
+    }
+    if (ev.shiftKey || $("query-screen").hidden) return;
+    if (key === "s") {
+      ev.preventDefault();
+      if (!ev.repeat) skip();
+      return;
+    }
     const choice = KEYS[ev.key];
-    if (!choice || $("query-screen").hidden) return;
+    if (!choice) return;
     ev.preventDefault();
     answer(choice);
   });
@@ -300,7 +474,7 @@
 
   if (name) {
     $("who").textContent = `Answering as ${name}`;
-    next();
+    begin();
   } else {
     askName();
   }

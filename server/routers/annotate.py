@@ -1,4 +1,4 @@
-"""Annotator endpoints: the next query (leased), an answer, undo. They need a name, and the experiment's access
+"""Annotator endpoints: the next query (leased), an answer, undo, a skip. They need a name, and the experiment's access
 code when it has one; never the researcher's token."""
 
 from __future__ import annotations
@@ -12,11 +12,22 @@ from sqlalchemy import func, select
 from server.deps import DatabaseDep, ExperimentId, QueryId, SessionDep, SettingsDep, get_experiment
 from server.live import EVENT_STREAM, event_stream, progress_payload
 from server.routers.media import media_url
-from server.schemas import AnnotationState, LabelIn, LabelOut, NextQuery, ReleaseIn, ReleaseOut, UndoOut
+from server.schemas import (
+    AnnotationState,
+    LabelIn,
+    LabelOut,
+    NextQuery,
+    ReleaseIn,
+    ReleaseOut,
+    SkipIn,
+    SkipOut,
+    UndoOut,
+)
 from trainer.store.labels import (
     free_to_lease,
     lease_next_query,
     release_lease,
+    skip_query,
     submit_label,
     undo_label,
 )
@@ -163,6 +174,15 @@ def release(query_id: QueryId, body: ReleaseIn, session: SessionDep) -> ReleaseO
     return ReleaseOut(query_id=query_id, released=released)
 
 
+@router.post("/queries/{query_id}/skip")
+def skip(query_id: QueryId, body: SkipIn, session: SessionDep) -> SkipOut:
+    """Hand the query back without answering it (unlike *Can't decide*, which is an answer). The same annotator
+    gets every other free query first and this one again only when nothing else is left; anyone else may take it
+    at once. The loop and the export never see a skip."""
+    _query_experiment(session, query_id, body.code)
+    return SkipOut(query_id=query_id, skipped=skip_query(session, query_id, body.annotator))
+
+
 def annotation_state(session, experiment: ExperimentRow, now: datetime | None = None) -> dict:
     """What an annotator's page shows around the clips: the trainer's phase and ETA while nothing is waiting,
     why nothing can be answered, and how many queries are free to take."""
@@ -178,6 +198,7 @@ def annotation_state(session, experiment: ExperimentRow, now: datetime | None = 
         "available": session.scalar(free),
         "answered_total": answered(session, experiment.id),
         "max_queries": experiment.max_queries,
+        "instructions": experiment.instructions or "",
     }
 
 

@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+import shutil
+import tempfile
 from collections.abc import Iterator
+from pathlib import Path
+from typing import Literal
 
 from fastapi import APIRouter, HTTPException, Query, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse, StreamingResponse
 from sqlalchemy import case, func, select
+from starlette.background import BackgroundTask
 
 from server.deps import DatabaseDep, ExperimentId, PolicyId, Researcher, SessionDep, SettingsDep, get_experiment
 from server.live import EVENT_STREAM, event_stream, progress_payload
@@ -77,7 +82,7 @@ def create_experiment(body: ExperimentCreate, session: SessionDep) -> Experiment
         cfg = body.config()
     except ValueError as err:
         raise HTTPException(422, str(err)) from None
-    experiment = experiment_row(cfg, name=body.name, access_code=body.access_code)
+    experiment = experiment_row(cfg, name=body.name, access_code=body.access_code, instructions=body.instructions)
     session.add(experiment)
     session.flush()
     return _out(session, experiment)
@@ -134,6 +139,51 @@ def download_checkpoint(experiment_id: ExperimentId, policy_id: PolicyId, sessio
     if not path.is_file():
         raise HTTPException(404, f"the checkpoint of policy {policy_id} is not on disk")
     return FileResponse(path, media_type="application/octet-stream", filename=f"{policy.key}.pt")
+
+
+PolicyFormat = Literal["onnx", "torchscript"]
+"""What ``trainer.export`` writes: ONNX, or the TorchScript checkpoint as is."""
+
+
+@router.get(
+    "/{experiment_id}/policies/{policy_id}/export",
+    response_class=FileResponse,
+    responses={
+        200: {
+            "content": {"application/octet-stream": {}},
+            "description": "the policy as ONNX (input `obs`, output `action`, a dynamic batch axis, the policy's "
+            "meta as metadata `meta.json`) or as its TorchScript file",
+        }
+    },
+)
+def download_policy_export(
+    experiment_id: ExperimentId,
+    policy_id: PolicyId,
+    db: DatabaseDep,
+    settings: SettingsDep,
+    format: PolicyFormat = "onnx",
+):
+    """Download a policy for deployment; the export runs outside any database session (torch, a second or so)."""
+    from trainer.export import StoredPolicy, export_policy
+
+    with db.session() as s:
+        get_experiment(s, experiment_id)
+        policy = s.get(PolicyRow, policy_id)
+        if policy is None or policy.experiment_id != experiment_id:
+            raise HTTPException(404, f"no policy {policy_id} in experiment {experiment_id}")
+        stored = StoredPolicy(experiment_id, policy.key, MediaLayout(settings.media).path(policy.checkpoint))
+    if not stored.checkpoint.is_file():
+        raise HTTPException(404, f"the checkpoint of policy {policy_id} is not on disk")
+    if format == "torchscript":
+        return FileResponse(stored.checkpoint, media_type="application/octet-stream", filename=stored.filename(format))
+    folder = Path(tempfile.mkdtemp(prefix="dapper-export-"))
+    try:
+        out = export_policy(stored.checkpoint, format, folder / stored.filename(format))
+    except ValueError as err:
+        shutil.rmtree(folder)
+        raise HTTPException(422, f"policy {policy_id} cannot be exported: {err}") from None
+    cleanup = BackgroundTask(shutil.rmtree, folder, ignore_errors=True)
+    return FileResponse(out, media_type="application/octet-stream", filename=out.name, background=cleanup)
 
 
 def query_out(q: QueryRow, keys: dict[int, str], names: dict[int, str], clips: dict[int, str]) -> QueryOut:

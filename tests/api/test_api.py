@@ -102,7 +102,8 @@ def test_bad_experiments_are_422_with_a_message(client, body, message):
 
 SETTINGS = {
     "method": "dapper-dm",
-    "task": "crawl",
+    "task": "low_crawl",
+    "targets": {"body_height": 35.0, "gait_cycle_fl": 0.4},
     "annotator": "noisy",
     "threshold": 0.25,
     "preset": "tiny",
@@ -132,6 +133,8 @@ def _cli_flags(settings: dict) -> list[str]:
     flags = []
     for name, value in settings.items():
         flag = name.replace("_", "-")
+        if isinstance(value, dict):
+            value = ",".join(f"{k}={v}" for k, v in value.items())
         flags += [f"--{flag}" if value else f"--no-{flag}"] if isinstance(value, bool) else [f"--{flag}", str(value)]
     return flags
 
@@ -145,7 +148,7 @@ def test_every_setting_is_settable_from_the_api_the_form_and_the_command_line(cl
     # as flags (`up` answers by a person or by --simulated THRESHOLD instead of --annotator and --threshold).
     assert set(SETTINGS) == {opt.name for opt in API_OPTIONS}
     schema = client.get("/openapi.json").json()["components"]["schemas"]["ExperimentCreate"]["properties"]
-    assert set(schema) == {*SETTINGS, "name", "access_code"}
+    assert set(schema) == {*SETTINGS, "name", "access_code", "instructions"}
     form = client.get("/experiments/new").text
     assert all(f'name="{name}"' in form for name in SETTINGS)
 
@@ -453,3 +456,170 @@ def test_a_closed_tab_releases_its_lease(client):
     assert client.get(url, params={"annotator": "bob"}).json()["query_id"] == q["query_id"]
     assert client.post("/api/v1/queries/999/release", json={"annotator": "ann"}).status_code == 404
     assert client.post(release, json={}).status_code == 422
+
+
+def test_a_skip_hands_the_query_back_unanswered_and_others_come_first_for_the_skipper(client):
+    e = create(client, queries_per_iteration=3)
+    f = np.tile([45.0, 0.0, 0.4, 50.0, 50.0, 0.0], (16, 1))
+    loop = DatabaseAnnotator(client.app.state.db, e["id"], seed=0, undo_grace_s=0)  # what the worker reads
+    loop.request([Query(k, 1, f"seed-{k:02d}", 0, "it-0001", k, f, f) for k in range(3)])
+    client.post(f"/api/v1/experiments/{e['id']}/start", headers=AUTH)
+    url = f"/api/v1/experiments/{e['id']}/queries/next"
+    first = client.get(url, params={"annotator": "ann"}).json()["query_id"]
+    skip = f"/api/v1/queries/{first}/skip"
+    r = client.post(skip, json={"annotator": "ann"})
+    assert r.status_code == 200 and r.json() == {"query_id": first, "skipped": True}
+    status = {q["id"]: q["status"] for q in client.get(f"/api/v1/experiments/{e['id']}/queries", headers=AUTH).json()}
+    assert status[first] == "pending", "the skip did not end the lease"
+    assert client.post(skip, json={"annotator": "ann"}).json()["skipped"] is False  # a repeat changes nothing
+    second = client.get(url, params={"annotator": "ann"}).json()["query_id"]
+    assert second != first, "the skipper got the query they skipped while another was free"
+    assert client.get(url, params={"annotator": "bob"}).json()["query_id"] == first  # anyone else may take it
+    client.post(f"/api/v1/queries/{first}/label", json={"choice": "left", "annotator": "bob"})
+    client.post(f"/api/v1/queries/{second}/label", json={"choice": "right", "annotator": "ann"})
+    third = client.get(url, params={"annotator": "ann"}).json()["query_id"]
+    assert third not in (first, second)
+
+    # A skip is not a label: no answer, no count, nothing in the export, nothing for the loop.
+    client.post(f"/api/v1/queries/{third}/skip", json={"annotator": "ann"})
+    lines = client.get(f"/api/v1/experiments/{e['id']}/export", headers=AUTH).text.splitlines()
+    assert sorted(json.loads(line)["query_id"] for line in lines) == sorted([first, second])
+    assert client.get(f"/api/v1/experiments/{e['id']}", headers=AUTH).json()["metrics"]["labels"] == 2
+    assert loop.collect() == {}, "the batch was handed to the loop with a skipped query in it"
+    # Only what ann skipped is left: it comes back to ann (a batch is trained once all of it is answered).
+    again = client.get(url, params={"annotator": "ann"}).json()
+    assert again["query_id"] == third and again["batch_answered"] == 2
+    r = client.post(f"/api/v1/queries/{third}/label", json={"choice": "cant_decide", "annotator": "ann"})
+    assert r.status_code == 201
+    assert client.get(url, params={"annotator": "ann"}).status_code == 204
+    answers = loop.collect()  # the batch, whole, with the skipped query's later answer
+    assert len(answers) == 3 and sum(y == 0.5 for y in answers.values()) == 1
+
+
+def test_skipped_queries_come_back_the_longest_skipped_first(client):
+    e = create(client)
+    add_queries(client, e["id"], 2)
+    client.post(f"/api/v1/experiments/{e['id']}/start", headers=AUTH)
+    url = f"/api/v1/experiments/{e['id']}/queries/next"
+    order = []
+    for _ in range(4):
+        q = client.get(url, params={"annotator": "ann"}).json()["query_id"]
+        assert client.post(f"/api/v1/queries/{q}/skip", json={"annotator": "ann"}).json()["skipped"] is True
+        order.append(q)
+    assert order[0] != order[1] and order[2:] == order[:2], order  # no bouncing on one query
+
+
+def test_bad_skips_are_refused(client):
+    e = create(client, access_code="c")
+    add_queries(client, e["id"], 2)
+    client.post(f"/api/v1/experiments/{e['id']}/start", headers=AUTH)
+    q = client.get(f"/api/v1/experiments/{e['id']}/queries/next", params={"annotator": "ann", "code": "c"}).json()
+    skip = f"/api/v1/queries/{q['query_id']}/skip"
+    assert client.post("/api/v1/queries/999/skip", json={"annotator": "ann", "code": "c"}).status_code == 404
+    assert client.post(f"/api/v1/queries/{BEYOND_64_BITS}/skip", json={"annotator": "ann"}).status_code == 422
+    assert client.post(skip, json={"annotator": "ann"}).status_code == 403  # no access code
+    assert client.post(skip, json={"code": "c"}).status_code == 422  # no name
+    assert client.post(skip, json={"annotator": "", "code": "c"}).status_code == 422
+    assert client.post(skip, json={"annotator": "ann", "code": "c", "why": "boring"}).status_code == 422
+    r = client.post(skip, json={"annotator": "bob", "code": "c"})
+    assert r.status_code == 409 and "not leased" in r.json()["detail"]  # not bob's to skip
+    client.post(f"/api/v1/queries/{q['query_id']}/label", json={"choice": "left", "annotator": "ann", "code": "c"})
+    r = client.post(skip, json={"annotator": "ann", "code": "c"})
+    assert r.status_code == 409 and "answered" in r.json()["detail"]
+    other = client.get(f"/api/v1/experiments/{e['id']}/queries/next", params={"annotator": "ann", "code": "c"})
+    client.post(f"/api/v1/experiments/{e['id']}/pause", headers=AUTH)
+    r = client.post(f"/api/v1/queries/{other.json()['query_id']}/skip", json={"annotator": "ann", "code": "c"})
+    assert r.status_code == 409 and "paused" in r.json()["detail"]
+
+
+def test_instructions_round_trip_as_plain_text(client):
+    text = "Look at the trunk height.\n\n<b>Skip</b> if a clip does not load & say so."
+    e = create(client, instructions=text)
+    assert e["instructions"] == text
+    assert client.get(f"/api/v1/experiments/{e['id']}", headers=AUTH).json()["instructions"] == text
+    state = client.get(f"/api/v1/experiments/{e['id']}/annotation").json()
+    assert state["instructions"] == text  # as written: the page puts it in as text, never as HTML
+    assert create(client)["instructions"] == ""
+    assert client.get(f"/api/v1/experiments/{e['id'] + 1}/annotation").json()["instructions"] == ""
+    r = client.post("/api/v1/experiments", json={"instructions": "x" * 5001}, headers=AUTH)
+    assert r.status_code == 422 and "instructions" in r.text
+    assert client.post("/api/v1/experiments", json={"instructions": ["a"]}, headers=AUTH).status_code == 422
+    assert 'name="instructions"' in client.get("/experiments/new").text
+
+
+def _policy_on_disk(client, tmp_path, experiment_id: int, key: str, policy) -> int:
+    """A policy row whose checkpoint is on disk, as the worker's mirror of the archive leaves it; its id."""
+    from trainer.store.models import PolicyRow
+
+    files = MediaLayout(tmp_path / "media").experiment(experiment_id)
+    policy.save(files.checkpoint(key))
+    with client.app.state.db.session() as s:
+        row = PolicyRow(
+            experiment_id=experiment_id,
+            key=key,
+            kind="learned",
+            iteration=1,
+            checkpoint=files.relative(files.checkpoint(key)),
+            features={},
+        )
+        s.add(row)
+        s.flush()
+        return row.id
+
+
+def test_a_policy_downloads_as_onnx_that_onnxruntime_runs_like_torch(client, tmp_path, monkeypatch):
+    import tempfile
+
+    import onnxruntime
+
+    from trainer.export import INPUT, META_KEY, OUTPUT, record_observations
+    from trainer.preference.archive import seed_policy
+    from trainer.sim.gait import N_GAIT_ACTIONS
+
+    scratch = tmp_path / "scratch"
+    scratch.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(scratch))  # where the server writes the export it sends
+    e = create(client)
+    policy = seed_policy(np.linspace(-0.5, 0.5, N_GAIT_ACTIONS))
+    policy_id = _policy_on_disk(client, tmp_path, e["id"], "it-0001", policy)
+    url = f"/api/v1/experiments/{e['id']}/policies/{policy_id}/export"
+    assert client.get(url).status_code == 401
+    r = client.get(url, headers=AUTH)
+    assert r.status_code == 200, r.text
+    assert r.headers["content-disposition"] == f'attachment; filename="experiment_{e["id"]}_it-0001.onnx"'
+    session = onnxruntime.InferenceSession(r.content, providers=["CPUExecutionProvider"])
+    assert json.loads(session.get_modelmeta().custom_metadata_map[META_KEY]) == policy.meta
+    obs = record_observations(policy, episodes=2, steps=16)
+    (actions,) = session.run([OUTPUT], {INPUT: obs})
+    assert np.abs(actions - policy(obs)).max() < 1e-5
+    assert not list(scratch.iterdir())  # the temporary export went with the response
+
+    r = client.get(url, params={"format": "torchscript"}, headers=AUTH)
+    assert r.status_code == 200 and r.headers["content-disposition"].endswith('_it-0001.pt"')
+    checkpoint = MediaLayout(tmp_path / "media").experiment(e["id"]).checkpoint("it-0001")
+    assert r.content == checkpoint.read_bytes()
+
+
+def test_a_policy_export_refuses_bad_requests_with_404_or_422(client, tmp_path):
+    from trainer.preference.archive import seed_policy
+
+    e, other = create(client), create(client)
+    add_queries(client, e["id"], 1)  # policy rows without checkpoints on disk
+    listed = client.get(f"/api/v1/experiments/{e['id']}/policies", headers=AUTH).json()
+    policy_id = _policy_on_disk(client, tmp_path, e["id"], "it-0002", seed_policy(np.zeros(4)))
+    base = f"/api/v1/experiments/{e['id']}/policies"
+    for url, status, detail in (
+        (f"{base}/{listed[0]['id']}/export", 404, "not on disk"),
+        (f"{base}/999/export", 404, "no policy 999"),
+        (f"/api/v1/experiments/{other['id']}/policies/{policy_id}/export", 404, "no policy"),
+        (f"/api/v1/experiments/999/policies/{policy_id}/export", 404, "no experiment 999"),
+        (f"{base}/{policy_id}/export?format=tflite", 422, None),
+        (f"{base}/{BEYOND_64_BITS}/export", 422, None),
+    ):
+        r = client.get(url, headers=AUTH)
+        assert r.status_code == status, (url, r.text)
+        assert detail is None or detail in r.json()["detail"]
+    checkpoint = MediaLayout(tmp_path / "media").experiment(e["id"]).checkpoint("it-0002")
+    checkpoint.write_bytes(b"not a policy")
+    r = client.get(f"{base}/{policy_id}/export", headers=AUTH)
+    assert r.status_code == 422 and "is not a saved policy" in r.json()["detail"]

@@ -92,22 +92,85 @@ def clips_play(pg) -> None:
     assert max(after) - min(after) < 0.25, f"the clips are not in sync: {after}"
 
 
+VIDEOS = "[...document.querySelectorAll('#query-screen video')]"
+INSTRUCTIONS = "Pick the robot that walks most like the reference.\n\n<b>Skip</b> a pair whose clips do not load."
+
+
+TOASTS = """window.toasts = [];
+new MutationObserver(() => toasts.push(document.querySelector('#toast').textContent))
+  .observe(document.querySelector('#toast'), {childList: true, characterData: true, subtree: true});"""
+"""Record the page's toasts in ``window.toasts``."""
+
+
+def leased_ids(platform, eid: int) -> list[int]:
+    leased = platform.http.get(f"/api/v1/experiments/{eid}/queries", params={"status": "leased"}, headers=AUTH)
+    return sorted(q["id"] for q in leased.json())
+
+
+def left_url(q: dict) -> str:
+    return q["clip_x_url"] if q["left_is_x"] else q["clip_i_url"]
+
+
 def test_label_page_with_a_live_trainer(platform, page, browser):
     platform.start_worker()
-    eid = platform.experiment(annotator="human")  # tiny, 10 queries in batches of 5
+    eid = platform.experiment(annotator="human", instructions=INSTRUCTIONS)  # tiny, 10 queries in batches of 5
     page.goto(f"{platform.http.base_url}/label/{eid}")
 
     page.fill("#name-input", "alice")
     page.click("#name-form button[type=submit]")
+    # The researcher's instructions come first, as text (never as HTML), until the annotator presses Start.
+    page.wait_for_selector("#instructions[open]", timeout=20_000)
+    assert page.text_content("#instructions-text") == INSTRUCTIONS
+    assert page.locator("#instructions-text b").count() == 0
+    assert page.is_hidden("#query-screen")
+    page.screenshot(path=SHOTS / "label_instructions.png")
+    assert page.inner_text("#instructions-close") == "Start"
+    page.click("#instructions-close")
     page.wait_for_selector("#query-screen", state="visible", timeout=240_000)
     clips_play(page)
     page.select_option("#speed", "0.5")
-    rates = page.evaluate("[...document.querySelectorAll('#query-screen video')].map(v => v.playbackRate)")
+    rates = page.evaluate(f"{VIDEOS}.map(v => v.playbackRate)")
     assert rates == [0.5, 0.5, 0.5]
     clips_play(page)
     page.select_option("#speed", "1")
     page.screenshot(path=SHOTS / "label_query.png", full_page=True)
     assert page.inner_text("#batch-progress") == "This batch: 0 of 5 answered"
+
+    # Space pauses all three clips together; the scrub bar seeks all three to one time; Space plays them again.
+    page.locator("#speed").blur()  # a focused control keeps Space for itself
+    page.keyboard.press("Space")
+    page.wait_for_function(f"{VIDEOS}.every(v => v.paused)", timeout=5_000)
+    assert page.inner_text("#play-text") == "Play"
+    box = page.locator("#scrub").bounding_box()
+    page.mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+    page.wait_for_function(f"{VIDEOS}.every(v => !v.seeking && v.readyState >= 2)", timeout=5_000)
+    times, durations = page.evaluate(f"[{VIDEOS}.map(v => v.currentTime), {VIDEOS}.map(v => v.duration)]")
+    assert all(abs(t / d - 0.5) < 0.05 for t, d in zip(times, durations, strict=True)), (times, durations)
+    if max(durations) - min(durations) < 0.1:
+        assert max(times) - min(times) < 0.05, f"the scrub bar left the clips apart: {times}"
+    assert page.evaluate(f"{VIDEOS}.every(v => v.paused)"), "seeking a paused clip played it"
+    assert abs(int(page.input_value("#scrub")) - 500) < 30
+    page.keyboard.press("Space")
+    clips_play(page)
+    assert page.inner_text("#play-text") == "Pause"
+
+    # The instructions on demand (I): the clips wait meanwhile, and go on when the dialog is closed.
+    page.keyboard.press("i")
+    page.wait_for_selector("#instructions[open]")
+    assert page.evaluate(f"{VIDEOS}.every(v => v.paused)")
+    page.keyboard.press("Escape")
+    page.wait_for_selector("#instructions", state="hidden")
+    clips_play(page)
+
+    # Skip (S) hands the query back unanswered: another one is shown; the skipped one is pending, not labelled.
+    skipped = on_screen(platform, eid)
+    page.keyboard.press("s")
+    wait_until(lambda: (ids := leased_ids(platform, eid)) and skipped["id"] not in ids, what="the next query")
+    after_skip = query(platform, eid, skipped["id"])
+    assert after_skip["status"] == "pending" and after_skip["y"] is None
+    other = on_screen(platform, eid)
+    page.wait_for_function(f"document.querySelector('#video-left').getAttribute('src') === {left_url(other)!r}")
+    assert other["id"] != skipped["id"]
 
     # Leaving the page hands the query back at once; coming back leases it again.
     shown = on_screen(platform, eid)
@@ -116,6 +179,7 @@ def test_label_page_with_a_live_trainer(platform, page, browser):
     page.goto(f"{platform.http.base_url}/label/{eid}")
     page.wait_for_selector("#query-screen", state="visible", timeout=20_000)
     assert on_screen(platform, eid)["id"] == shown["id"]
+    page.evaluate(TOASTS)
 
     # An answer by key: the stored y follows the side the server put pi_x on.
     q1 = on_screen(platform, eid)
@@ -137,8 +201,7 @@ def test_label_page_with_a_live_trainer(platform, page, browser):
     page.click("#undo")
     wait_until(lambda: query(platform, eid, q2["id"])["status"] == "leased", what="undo")
     assert query(platform, eid, q2["id"])["y"] is None
-    left_url = q2["clip_x_url"] if q2["left_is_x"] else q2["clip_i_url"]
-    page.wait_for_function(f"document.querySelector('#video-left').getAttribute('src') === {left_url!r}")
+    page.wait_for_function(f"document.querySelector('#video-left').getAttribute('src') === {left_url(q2)!r}")
     assert page.is_hidden("#undo")
 
     # With single-key shortcuts off, arrows do nothing; back on, they answer.
@@ -151,12 +214,15 @@ def test_label_page_with_a_live_trainer(platform, page, browser):
     page.keyboard.press("ArrowDown")
     wait_until(lambda: query(platform, eid, q2["id"])["y"] == 0.5, what="can't decide")
 
-    # The rest of the batch by mouse, then the waiting screen with the trainer's live progress.
+    # The rest of the batch by mouse, then the waiting screen with the trainer's live progress. The skipped query
+    # came back to alice once nothing else was free (nobody else takes it, and the batch needs every answer).
     for _ in range(3):
         page.wait_for_selector("#answer-left:enabled", timeout=20_000)
         page.click("#answer-left")
         page.wait_for_timeout(300)
     page.wait_for_selector("#status-screen", state="visible", timeout=30_000)
+    assert query(platform, eid, skipped["id"])["annotator"] == "alice"
+    assert any("you skipped" in text for text in page.evaluate("window.toasts")), page.evaluate("window.toasts")
     page.wait_for_selector("#waiting", state="visible", timeout=30_000)
     assert page.inner_text("#status-title") == "Training the next policy"
     seen = set()
@@ -259,6 +325,8 @@ def test_pages_without_a_trainer(platform, page):
     page.select_option("#f-preset", "tiny")
     page.select_option("#f-annotator", "simulated")
     page.fill("#f-threshold", "0.25")
+    page.fill("#f-task", "low_stand")  # a task of one's own: a name and its targets
+    page.fill("#f-targets", "body_height=35, body_incline=-2")
     page.click("#new-experiment summary")  # the method's hyper-parameters, folded away by default
     page.fill("#f-alpha", "2")
     page.uncheck("#f-ties")
@@ -270,6 +338,7 @@ def test_pages_without_a_trainer(platform, page):
     made = platform.http.get("/api/v1/experiments", headers=AUTH).json()[-1]
     assert (made["name"], made["threshold"], made["preset"]) == ("from the form", 0.25, "tiny")
     cfg = made["config"]
+    assert (made["task"], cfg["targets"]) == ("low_stand", {"body_height": 35.0, "body_incline": -2.0})
     assert (cfg["alpha"], cfg["ties"], cfg["ppo_iterations"], cfg["seed_queries"]) == (2.0, False, 3, 10)
     assert made["status"] == "created"
     page.click("button[data-action=start]")

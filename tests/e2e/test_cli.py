@@ -188,3 +188,53 @@ def test_the_command_line_and_the_server_start_without_the_training_stack():
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0 and proc.stdout.strip() == "[]", proc.stdout + proc.stderr
+
+
+def test_export_writes_a_policy_as_onnx_checked_against_torch_and_says_what_is_wrong(tmp_path, monkeypatch, capsys):
+    import os
+
+    import numpy as np
+    import onnx
+
+    from trainer.cli import main
+    from trainer.loop.config import ExperimentConfig
+    from trainer.preference.archive import seed_policy
+    from trainer.sim.gait import N_GAIT_ACTIONS
+    from trainer.store.db import Database
+    from trainer.store.media import MediaLayout
+    from trainer.store.models import PolicyRow, experiment_row
+
+    db = Database(f"sqlite:///{tmp_path / 'dapper.db'}")
+    files = MediaLayout(tmp_path / "media").experiment(1)
+    seed_policy(np.linspace(-0.5, 0.5, N_GAIT_ACTIONS)).save(files.checkpoint("seed-00"))
+    with db.session() as s:
+        s.add(experiment_row(ExperimentConfig(preset="tiny").validated()))
+        for key in ("seed-00", "seed-01"):  # the second one's checkpoint is not on disk
+            path = files.relative(files.checkpoint(key))
+            s.add(PolicyRow(experiment_id=1, key=key, kind="seed", iteration=0, checkpoint=path, features={}))
+    db.dispose()
+
+    env = dict(os.environ, DAPPER_DATA_DIR=str(tmp_path), PYTHONPATH=str(Path(__file__).parents[2]))
+    args = [sys.executable, "-m", "trainer.cli", "export", "--experiment", "1", "--policy", "1", "--check"]
+    proc = subprocess.run(args, capture_output=True, text=True, timeout=300, cwd=tmp_path, env=env)
+    assert proc.returncode == 0, proc.stderr
+    written, check = proc.stdout.strip().splitlines()
+    assert written == "experiment_1_seed-00.onnx"
+    onnx.checker.check_model(str(tmp_path / written))
+    assert check.startswith("max |ONNX - TorchScript| = ") and check.endswith(" on 128 recorded observations")
+    assert float(check.split(" = ")[1].split()[0]) < 1e-5
+
+    monkeypatch.setenv("DAPPER_DATA_DIR", str(tmp_path))
+    out = tmp_path / "copy.pt"
+    assert main(["export", "--experiment", "1", "--policy", "1", "--format", "torchscript", "--out", str(out)]) == 0
+    assert out.read_bytes() == files.checkpoint("seed-00").read_bytes()
+    capsys.readouterr()
+    for flags, message in (
+        (["--policy", "2"], "the checkpoint of policy 2 (seed-01) is not on disk"),
+        (["--policy", "9"], "experiment 1 has no policy 9; its policies: 1 (seed-00), 2 (seed-01)"),
+        (["--experiment", "5"], "no experiment 5 in the database"),
+        (["--format", "tflite"], "unknown export format 'tflite'; choose one of: onnx, torchscript"),
+        (["--format", "torchscript", "--check"], "--check compares an ONNX file with its policy: use --format onnx"),
+    ):
+        assert main(["export", "--experiment", "1", "--policy", "1", *flags]) == 2, flags  # the last flag counts
+        assert capsys.readouterr().err.strip() == f"dapper: error: {message}"

@@ -14,6 +14,7 @@ from trainer.loop.methods import METHODS
 from trainer.loop.report import colour, parameter_curves
 from trainer.loop.runs import Run
 from trainer.loop.sweep import sweep_specs
+from trainer.rl.config import get_preset
 
 ITERATION_KEYS = {
     "iteration",
@@ -44,8 +45,10 @@ def tiny(method: str, max_queries: int = 20, **kw) -> ExperimentConfig:
 
 @pytest.mark.parametrize("method", sorted(METHODS))
 def test_every_method_runs_two_iterations(method, tmp_path):
-    cfg = tiny(method, max_queries=13 if method.startswith("dapper") else 20, seed_queries=None)
+    logger = "none" if method == "pebble" else "tensorboard"
+    cfg = tiny(method, max_queries=13 if method.startswith("dapper") else 20, seed_queries=None, logger=logger)
     summary = run_experiment(cfg, tmp_path)
+    assert (tmp_path / "tb").is_dir() == (logger == "tensorboard")
     iterations = read_jsonl(tmp_path / "iterations.jsonl")
     queries = read_jsonl(tmp_path / "queries.jsonl")
     assert [it["iteration"] for it in iterations] == [1, 2]
@@ -238,3 +241,13 @@ def test_outputs_are_where_the_cli_documents_them(tmp_path: Path):
     run_experiment(tiny("dapper", max_queries=5), tmp_path)
     for name in ("config.json", "iterations.jsonl", "queries.jsonl", "summary.json", "policies/index.json"):
         assert (tmp_path / name).exists(), name
+    # TensorBoard's own reader finds the loop's metrics and each policy's learning curve in the event files.
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    events = EventAccumulator(str(tmp_path / "tb")).Reload()
+    tags = events.Tags()["scalars"]
+    (line,) = read_jsonl(tmp_path / "iterations.jsonl")
+    (d_pref,) = events.Scalars("loop/d_pref")
+    assert (d_pref.step, d_pref.value) == (1, pytest.approx(line["d_pref"], rel=1e-6))
+    curve = events.Scalars(next(t for t in tags if t.startswith("policy.") and t.endswith("/it-0001")))
+    assert [e.step for e in curve] == list(range(1, len(curve) + 1)) and len(curve) == get_preset("tiny").num_iterations

@@ -8,7 +8,9 @@ range like body height (45 in 25-65 cm), incline (0 in -10..10 deg) and the FL-F
 
 from __future__ import annotations
 
+import tomllib
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -89,6 +91,45 @@ TASKS: dict[str, Task] = {
     "normal": Task("normal", _targets("body_height", "body_incline", *_GAIT, body_height=55.0)),
     "crawl": Task("crawl", _targets("body_height", "body_incline", *_GAIT, body_height=30.0)),
 }
+
+
+def custom_task(name: str, targets: dict) -> Task:
+    """A task of one's own: a name and targets f* on some of the table's features, in table units, each within
+    its feature's range; a ValueError naming the bad field otherwise."""
+    if not isinstance(name, str) or not name.strip() or len(name) > 40:
+        raise ValueError(f"name must be a non-empty string of at most 40 characters, got {name!r}")
+    if not isinstance(targets, dict) or not targets:
+        raise ValueError(f"targets must name at least one feature: {', '.join(FEATURE_NAMES)}")
+    checked = {}
+    for feature, value in targets.items():
+        if feature not in FEATURE_INDEX:
+            raise ValueError(f"targets.{feature}: unknown feature; choose from: {', '.join(FEATURE_NAMES)}")
+        spec = FEATURES[FEATURE_INDEX[feature]]
+        if isinstance(value, bool) or not isinstance(value, int | float) or not spec.low <= value <= spec.high:
+            raise ValueError(
+                f"targets.{feature}: {value!r} is not a number in the feature's range [{spec.low:g}, {spec.high:g}] "
+                f"{spec.unit}"
+            )
+        checked[feature] = float(value)
+    return Task(name.strip(), checked)
+
+
+def load_task_file(path: Path) -> Task:
+    """A task file (TOML): ``name = "..."`` and a ``[targets]`` table of feature = f* in table units
+    (docs/tasks.md). Errors name the file and the field."""
+    try:
+        data = tomllib.loads(path.read_text())
+    except OSError as err:
+        raise ValueError(f"cannot read task file {path}: {err.strerror}") from None
+    except tomllib.TOMLDecodeError as err:
+        raise ValueError(f"{path} is not valid TOML: {err}") from None
+    unknown = sorted(set(data) - {"name", "description", "targets"})
+    if unknown:
+        raise ValueError(f"{path}: unknown field {unknown[0]!r}; a task file has name, description and [targets]")
+    try:
+        return custom_task(data.get("name", path.stem), data.get("targets", {}))
+    except ValueError as err:
+        raise ValueError(f"{path}: {err}") from None
 
 
 def get_task(name: str) -> Task:

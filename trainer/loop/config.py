@@ -13,9 +13,10 @@ import numpy as np
 
 from trainer.annotators import ANNOTATOR_KINDS, Query, parse_threshold
 from trainer.features.extractor import d_pref, policy_features
-from trainer.features.tasks import TASKS, Task, named
+from trainer.features.tasks import TASKS, Task, custom_task, get_task, named
 from trainer.loop.methods import METHODS, Method, get_method
 from trainer.loop.options import BASIC, RUN, option, options_of
+from trainer.loop.tracking import LOGGERS
 from trainer.preference.commands import SEED_DESIGNS
 from trainer.rl.config import PRESETS, get_preset
 
@@ -32,7 +33,19 @@ class ExperimentConfig:
         "dapper", "the method (the paper's, a baseline or an ablation)", choices=tuple(METHODS), group=BASIC
     )
     task: str = option(
-        "posture", "the task, whose targets f* the simulated annotators judge by", choices=tuple(TASKS), group=BASIC
+        "posture",
+        "the task, whose targets f* the simulated annotators judge by: one of the paper's, or the name of one's own "
+        "with its targets (dapper run --task FILE.toml)",
+        choices=tuple(TASKS),
+        open_choices=True,
+        group=BASIC,
+    )
+    targets: dict[str, float] | None = option(
+        None,
+        "the targets f* of a task of one's own, feature=value in table units (e.g. body_height=50, body_incline=2)",
+        none_means="the paper's task's",
+        kind="targets",
+        group=BASIC,
     )
     annotator: str = option(
         "simulated",
@@ -139,8 +152,15 @@ class ExperimentConfig:
         1.0, "seconds between checks for a later annotator's labels", minimum=0.01, maximum=60.0, group=RUN
     )
     """Seconds between checks for labels of an annotator that answers later (a human through the database)."""
+    logger: str = option(
+        "tensorboard",
+        "where each policy's learning curves and the loop's metrics go besides the run's logs: TensorBoard event "
+        "files in its tb/ folder, or nowhere",
+        choices=LOGGERS,
+        group=RUN,
+    )
 
-    RESUMABLE = ("max_queries", "stop_at_convergence", "nthread", "poll_interval")
+    RESUMABLE = ("max_queries", "stop_at_convergence", "nthread", "poll_interval", "logger")
     """Fields a resumed run may change."""
     ADDED_LATER: ClassVar[dict[str, object]] = {
         "rd_every": 1,
@@ -166,6 +186,7 @@ class ExperimentConfig:
         for opt in OPTIONS:
             if opt.kind != "threshold":
                 opt.check(getattr(self, opt.name))
+        self.task_spec  # noqa: B018 (the check: an unknown task, or bad targets, raises)
         training = get_preset(self.preset)
         seeds = self.seed_policies
         if seeds is None:
@@ -180,6 +201,18 @@ class ExperimentConfig:
                 f"seed_queries {seed_queries} exceeds the {seeds * (seeds - 1) // 2} pairs of {seeds} seeds"
             )
         return replace(self, threshold=threshold, seed_policies=seeds, seed_queries=seed_queries)
+
+    @property
+    def task_spec(self) -> Task:
+        """The task the run is judged by: one of the paper's by name, or one of one's own (``targets``)."""
+        if self.targets is None:
+            try:
+                return get_task(self.task)
+            except ValueError as err:
+                raise ValueError(f"{err}, or give the targets of a task of one's own") from None
+        if self.task.strip().lower() in TASKS:
+            raise ValueError(f"task {self.task!r} is one of the paper's; give a task of one's own another name")
+        return custom_task(self.task, self.targets)
 
     def to_dict(self) -> dict:
         return {f.name: getattr(self, f.name) for f in fields(self)}

@@ -25,7 +25,7 @@ import numpy as np
 
 from trainer.annotators import Annotator, Query, collect_answers, make_annotator
 from trainer.features.extractor import d_pref
-from trainer.features.tasks import Task, get_task, named
+from trainer.features.tasks import Task, named
 from trainer.loop.config import (
     ExperimentConfig,
     append_jsonl,
@@ -38,6 +38,7 @@ from trainer.loop.config import (
 from trainer.loop.methods import Method, get_method
 from trainer.loop.parts import build_parts
 from trainer.loop.progress import Phase, ProgressFn
+from trainer.loop.tracking import NoLogger, RunLogger, make_logger
 from trainer.preference.archive import ArchiveEntry, PolicyArchive, write_json_atomic
 from trainer.preference.discriminator import Discriminator
 from trainer.preference.reward_model import PreferenceRewardModel
@@ -65,7 +66,7 @@ class Experiment:
         if not read_only:
             self.out.mkdir(parents=True, exist_ok=True)
             write_json_atomic(self.out / "config.json", checked_config(self.out, self.cfg))
-        self.task: Task = get_task(self.cfg.task)
+        self.task: Task = self.cfg.task_spec
         self.method: Method = get_method(self.cfg.method)
         self.training: TrainingConfig = get_preset(
             self.cfg.preset, num_iterations=self.cfg.ppo_iterations, nthread=self.cfg.nthread
@@ -75,6 +76,7 @@ class Experiment:
         self.annotator = annotator
         """None for a human experiment until the platform's worker gives it its database annotator."""
         self.progress = progress or (lambda _event: None)
+        self.logger: RunLogger = NoLogger() if read_only else make_logger(self.cfg.logger, self.out)
         self.archive = PolicyArchive(self.out / "policies")
         parts = build_parts(self.method, self.cfg, self.training, self.task, self.archive, self._seed)
         self.learner, self.query_maker = parts.learner, parts.query_maker
@@ -111,8 +113,11 @@ class Experiment:
         self._started = time.perf_counter()
         self.query_maker.seed_archive(self.archive, self.progress)
         self._ask_seed_queries()
-        while not self.finished():
-            self.run_iteration(len(self.iterations) + 1)
+        try:
+            while not self.finished():
+                self.run_iteration(len(self.iterations) + 1)
+        finally:
+            self.logger.close()
         summary = run_summary(self.cfg, self.iterations, self.queries, self._wall())
         write_json_atomic(self.out / "summary.json", summary)
         return summary
@@ -161,16 +166,11 @@ class Experiment:
         self.queries.extend(rows)
 
     def _on_step(self, i: int):
-        def on_step(j: int, total: int, _stats: dict | None = None) -> None:
-            self.progress(
-                {
-                    "phase": Phase.POLICY_LEARNING,
-                    "iteration": i,
-                    "step": j,
-                    "steps": total,
-                    "queries": self.total_queries,
-                }
-            )
+        def on_step(j: int, total: int, stats: dict | None = None) -> None:
+            if stats is not None:
+                self.logger.policy_step(i, j, stats)
+            event = {"phase": Phase.POLICY_LEARNING, "iteration": i, "step": j, "steps": total}
+            self.progress({**event, "queries": self.total_queries})
 
         return on_step
 
@@ -238,6 +238,7 @@ class Experiment:
         append_jsonl(self.out / "queries.jsonl", rows)
         append_jsonl(self.out / "iterations.jsonl", [line])
         self.iterations.append(line)
+        self.logger.iteration(line)
         summary = run_summary(self.cfg, self.iterations, self.queries, line["wall_s"])
         write_json_atomic(self.out / "summary.json", summary)
         event = {"phase": Phase.ITERATION_DONE, "iteration": i, "queries": self.total_queries, "d_pref": error}

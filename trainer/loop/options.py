@@ -22,13 +22,15 @@ class Option:
 
     name: str
     kind: str
-    """"int", "float", "bool", "str", or "threshold" (a named level or a number)."""
+    """"int", "float", "bool", "str", "threshold" (a named level or a number) or "targets" (feature -> f*)."""
     default: Any
     help: str
     nullable: bool = False
     """None is allowed and means what ``none_means`` says."""
     none_means: str = ""
     choices: tuple[str, ...] = ()
+    open_choices: bool = False
+    """The choices are suggestions and other values may be valid (a task of one's own): checked elsewhere."""
     minimum: float | None = None
     maximum: float | None = None
     group: str = ADVANCED
@@ -54,7 +56,9 @@ class Option:
             if not math.isfinite(value):
                 raise ValueError(f"{self.name} must be a finite number, got {value!r}")
             self._check_range(value)
-        if self.choices and value not in self.choices:
+        if self.kind == "targets":
+            return  # a task's targets are checked with the task (``custom_task``)
+        if self.choices and not self.open_choices and value not in self.choices:
             raise ValueError(f"unknown {self.name} {value!r}; choose one of: {', '.join(self.choices)}")
 
     def _check_range(self, value: float) -> None:
@@ -77,6 +81,7 @@ def option(
     *,
     none_means: str = "",
     choices: tuple[str, ...] = (),
+    open_choices: bool = False,
     minimum: float | None = None,
     maximum: float | None = None,
     group: str = ADVANCED,
@@ -87,6 +92,7 @@ def option(
         "help": help,
         "none_means": none_means,
         "choices": tuple(choices),
+        "open_choices": open_choices,
         "minimum": minimum,
         "maximum": maximum,
         "group": group,
@@ -108,18 +114,18 @@ def options_of(cls: type) -> tuple[Option, ...]:
         base = next(a for a in getattr(hint, "__args__", (hint,)) if a is not type(None))
         kind = meta["kind"] or {int: "int", float: "float", bool: "bool", str: "str"}[base]
         default = None if f.default is MISSING else f.default
-        out.append(
-            Option(
-                f.name,
-                kind,
-                default,
-                meta["help"],
-                nullable,
-                meta["none_means"],
-                meta["choices"],
-                meta["minimum"],
-                meta["maximum"],
-                meta["group"],
-            )
-        )
+        settings = {k: v for k, v in meta.items() if k != "kind"}
+        out.append(Option(f.name, kind, default, nullable=nullable, **settings))
     return tuple(out)
+
+
+def parse_targets(text: str) -> dict[str, float]:
+    """``"body_height=50, body_incline=2"`` as {feature: f*}, how the command line and the form write targets."""
+    targets = {}
+    for item in filter(None, (part.strip() for part in text.split(","))):
+        name, _, value = item.partition("=")
+        try:
+            targets[name.strip()] = float(value)
+        except ValueError:
+            raise ValueError(f"targets: {item!r} is not feature=value (e.g. body_height=50, body_incline=2)") from None
+    return targets

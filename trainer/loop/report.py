@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from trainer.features.tasks import FEATURE_INDEX, FEATURES, get_task
+from trainer.features.tasks import FEATURE_INDEX, FEATURES
 from trainer.loop.config import ExperimentConfig, variant
 from trainer.loop.landscape import figure_reward_landscape
 from trainer.loop.methods import METHODS
@@ -168,7 +168,7 @@ def figure_ex1b(runs: list[Run], path: Path) -> None:
     axes = fig.subplots(1, len(methods), squeeze=False)
     for ax, method in zip(axes[0], methods, strict=True):
         group = [r for r in runs if r.label == method]
-        task = get_task(group[0].config["task"])
+        task = ExperimentConfig.from_stored(group[0].config).task_spec
         a, b = task.feature_names[:2] if len(task.feature_names) > 1 else (task.feature_names[0],) * 2
         for r in group:
             index = r.path / "policies" / "index.json"

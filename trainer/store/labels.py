@@ -16,7 +16,7 @@ from sqlalchemy.orm import Session
 
 from trainer.store.choices import CHOICES, canonical_label
 from trainer.store.errors import Conflict, Forbidden, InvalidInput, NotFound
-from trainer.store.models import AnnotatorRow, LabelRow, QueryRow, utcnow
+from trainer.store.models import AnnotatorRow, LabelRow, QueryRow, SkipRow, utcnow
 
 
 def get_annotator(session: Session, name: str) -> AnnotatorRow:
@@ -43,7 +43,9 @@ def lease_next_query(
     session: Session, experiment_id: int, annotator_name: str, lease_seconds: float, now: datetime | None = None
 ) -> QueryRow | None:
     """The query this annotator should answer now: the one already leased to them (a reloaded page gets the
-    same query), else the oldest pending one or one whose lease expired. None when nothing is waiting."""
+    same query), else the oldest pending one or one whose lease expired. Queries this annotator skipped come last:
+    only when nothing else is free, the one skipped longest ago first (a batch is trained once every query in it is
+    answered, so a query nobody else takes must come back). None when nothing is waiting."""
     now = now or utcnow()
     annotator = get_annotator(session, annotator_name)
     mine = session.scalar(
@@ -58,19 +60,24 @@ def lease_next_query(
     if mine is not None and mine.lease_expires_at > now:
         mine.lease_expires_at = now + timedelta(seconds=lease_seconds)
         return mine
-    free = session.scalar(
-        select(QueryRow)
-        .where(
-            QueryRow.experiment_id == experiment_id,
-            free_to_lease(now),
-        )
+    free = select(QueryRow).where(QueryRow.experiment_id == experiment_id, free_to_lease(now))
+    skipped = (SkipRow.query_id == QueryRow.id) & (SkipRow.annotator_id == annotator.id)
+    query = session.scalar(
+        free.where(~select(SkipRow.query_id).where(skipped).exists())
         .order_by(QueryRow.id)
         .limit(1)
         .with_for_update(skip_locked=True)
     )
-    if free is None:
+    if query is None:
+        query = session.scalar(
+            free.join(SkipRow, skipped)
+            .order_by(SkipRow.skipped_at, QueryRow.id)
+            .limit(1)
+            .with_for_update(skip_locked=True, of=QueryRow)
+        )
+    if query is None:
         return None
-    return lease_query(free, annotator, lease_seconds, now)
+    return lease_query(query, annotator, lease_seconds, now)
 
 
 def lease_query(
@@ -151,4 +158,29 @@ def release_lease(session: Session, query_id: int, annotator_name: str) -> bool:
     if query.status != "leased" or query.leased_to != annotator.id:
         return False
     query.status, query.leased_to, query.leased_at, query.lease_expires_at = "pending", None, None, None
+    return True
+
+
+def skip_query(session: Session, query_id: int, annotator_name: str, now: datetime | None = None) -> bool:
+    """Hand a leased query back unanswered and remember that this annotator skipped it, so that ``lease_next_query``
+    offers them everything else first; anyone else may take it at once. A skip is not a label: nothing the loop
+    or the export reads changes. False for a repeat (the query was skipped by them and is no longer theirs)."""
+    now = now or utcnow()
+    query = session.get(QueryRow, query_id)
+    if query is None:
+        raise NotFound(f"no query {query_id}")
+    annotator = get_annotator(session, annotator_name)
+    if query.label is not None:
+        raise Conflict(f"query {query_id} is answered already; undo the answer first")
+    skip = session.get(SkipRow, (query.id, annotator.id))
+    if query.status != "leased" or query.leased_to != annotator.id:
+        if skip is not None:
+            return False
+        raise Conflict(f"query {query_id} is not leased to {annotator.name!r}; ask for the next query first")
+    query.status, query.leased_to, query.leased_at, query.lease_expires_at = "pending", None, None, None
+    if skip is None:
+        session.add(SkipRow(query_id=query.id, annotator_id=annotator.id, skipped_at=now))
+    else:
+        skip.skipped_at = now
+    session.flush()
     return True

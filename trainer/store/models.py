@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from datetime import UTC, datetime
 
-from sqlalchemy import JSON, Boolean, DateTime, Dialect, Float, ForeignKey, Integer, String, UniqueConstraint
+from sqlalchemy import JSON, Boolean, DateTime, Dialect, Float, ForeignKey, Integer, String, Text, UniqueConstraint
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 from sqlalchemy.types import TypeDecorator
 
@@ -60,6 +60,8 @@ class ExperimentRow(Base):
     config: Mapped[dict] = mapped_column(JSON)
     """The full ``ExperimentConfig`` the worker runs."""
     access_code: Mapped[str | None] = mapped_column(String(100), nullable=True)
+    instructions: Mapped[str] = mapped_column(Text, default="", server_default="")
+    """What the researcher tells the annotators, as plain text: their page shows it before the first query."""
     status: Mapped[str] = mapped_column(String(20), default="created", index=True)
     phase: Mapped[str] = mapped_column(String(40), default="")
     progress: Mapped[float] = mapped_column(Float, default=0.0)
@@ -178,6 +180,18 @@ class LabelRow(Base):
     created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
 
     query: Mapped[QueryRow] = relationship(back_populates="label")
+
+
+class SkipRow(Base):
+    """An annotator handed this query back unanswered. ``queries/next`` offers it to them again only when nothing
+    else is free; anyone else may take it at once. Not a label: the loop and the export never see it."""
+
+    __tablename__ = "skips"
+
+    query_id: Mapped[int] = mapped_column(ForeignKey("queries.id", ondelete="CASCADE"), primary_key=True)
+    annotator_id: Mapped[int] = mapped_column(ForeignKey("annotators.id"), primary_key=True, index=True)
+    skipped_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
+    """The latest skip: of several skipped queries, the one skipped longest ago comes back first."""
 
 
 def experiment_row(cfg, **fields: object) -> ExperimentRow:

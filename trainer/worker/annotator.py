@@ -15,7 +15,6 @@ from sqlalchemy import select
 
 from trainer.annotators import make_annotator
 from trainer.annotators.base import Query
-from trainer.features.tasks import get_task
 from trainer.loop.config import ExperimentConfig
 from trainer.loop.progress import Phase
 from trainer.render.video import render_clip
@@ -50,7 +49,7 @@ class PlatformAnnotator(DatabaseAnnotator):
         self.files, self.cfg, self.bank, self.report = files, cfg, bank, report
         self.scripted = None
         if cfg.annotator != "human":
-            self.scripted = make_annotator(cfg.annotator, get_task(cfg.task), cfg.threshold, seed=cfg.seed)
+            self.scripted = make_annotator(cfg.annotator, cfg.task_spec, cfg.threshold, seed=cfg.seed)
 
     def _render(self, policy: str, episode: int) -> str:
         """The episode's clip (rendered once, written atomically), as its media-relative path."""

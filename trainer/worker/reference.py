@@ -6,7 +6,7 @@ from __future__ import annotations
 from sqlalchemy import select
 
 from trainer.features.extractor import policy_features
-from trainer.features.tasks import get_task, named
+from trainer.features.tasks import named
 from trainer.loop.config import ExperimentConfig
 from trainer.loop.progress import Phase
 from trainer.preference.archive import save_bank
@@ -38,7 +38,7 @@ def ensure_reference(db: Database, files: ExperimentMedia, cfg: ExperimentConfig
         reporter.report(Phase.TRAINING_REFERENCE, j / total)
 
     seed = cfg.seed + REFERENCE_SEED_OFFSET
-    result = train_standin(training, get_task(cfg.task), seed, on_step)
+    result = train_standin(training, cfg.task_spec, seed, on_step)
     rollout = render_episode(result.policy, training, files.reference_clip, seed, size=CLIP_SIZE)
     result.policy.save(files.reference_checkpoint)
     save_bank(files.reference_bank, rollout)
