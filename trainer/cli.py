@@ -167,10 +167,10 @@ def _export(args: argparse.Namespace) -> None:
     from trainer.export import (
         check_format,
         export_policy,
-        find_policy,
         load_policy,
         onnx_difference,
         record_observations,
+        stored_policy,
     )
     from trainer.store.settings import Settings
 
@@ -179,7 +179,7 @@ def _export(args: argparse.Namespace) -> None:
         raise ValueError("--check compares an ONNX file with its policy: use --format onnx")
     if args.check and find_spec("onnxruntime") is None:
         raise ValueError("--check runs the ONNX file with onnxruntime: pip install onnxruntime")
-    stored = find_policy(Settings(), args.experiment, args.policy)
+    stored = stored_policy(Settings(), args.experiment, args.policy)
     out = export_policy(stored.checkpoint, fmt, args.out or Path(stored.filename(fmt)))
     print(out)
     if args.check:

@@ -21,11 +21,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-from sqlalchemy import select
 
-from trainer.store.db import Database
-from trainer.store.media import MediaLayout
-from trainer.store.models import ExperimentRow, PolicyRow
+from trainer.store.lookup import find_policy
 from trainer.store.settings import Settings
 
 if TYPE_CHECKING:
@@ -69,32 +66,13 @@ def check_format(fmt: str) -> str:
     return fmt
 
 
-def find_policy(settings: Settings, experiment_id: int, policy_id: int) -> StoredPolicy:
+def stored_policy(settings: Settings, experiment_id: int, policy_id: int) -> StoredPolicy:
     """The policy ``policy_id`` (the ``PolicyRow.id`` the REST API lists) of an experiment, with its checkpoint on
     disk; ValueError for unknown ids or a missing file."""
-    if settings.url.startswith("sqlite:///") and not Path(settings.url.removeprefix("sqlite:///")).exists():
-        # Opening it would create (and migrate) an empty database where the user mistyped the folder.
-        raise ValueError(f"no database at {settings.url} (set DAPPER_DATA_DIR or DAPPER_DATABASE_URL)")
-    db = Database(settings.url)
-    try:
-        with db.session() as s:
-            if s.get(ExperimentRow, experiment_id) is None:
-                raise ValueError(f"no experiment {experiment_id} in the database")
-            row = s.get(PolicyRow, policy_id)
-            if row is None or row.experiment_id != experiment_id:
-                known = s.execute(
-                    select(PolicyRow.id, PolicyRow.key)
-                    .where(PolicyRow.experiment_id == experiment_id)
-                    .order_by(PolicyRow.id)
-                ).all()
-                listing = ", ".join(f"{i} ({k})" for i, k in known) or "none yet"
-                raise ValueError(f"experiment {experiment_id} has no policy {policy_id}; its policies: {listing}")
-            stored = StoredPolicy(experiment_id, row.key, MediaLayout(settings.media).path(row.checkpoint))
-    finally:
-        db.dispose()
-    if not stored.checkpoint.is_file():
-        raise ValueError(f"the checkpoint of policy {policy_id} ({stored.key}) is not on disk")
-    return stored
+    record = find_policy(settings, experiment_id, policy_id)
+    if not record.checkpoint.is_file():
+        raise ValueError(f"the checkpoint of policy {policy_id} ({record.key}) is not on disk")
+    return StoredPolicy(experiment_id, record.key, record.checkpoint)
 
 
 def load_policy(checkpoint: Path) -> Policy:

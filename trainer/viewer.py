@@ -15,17 +15,13 @@ import socket
 import threading
 import time
 from dataclasses import dataclass
-from pathlib import Path
 
 import mujoco
 import numpy as np
 import viser
-from sqlalchemy import select
 
 from trainer.sim.env import MODEL_PATH
-from trainer.store.db import Database
-from trainer.store.media import MediaLayout
-from trainer.store.models import ExperimentRow, PolicyRow
+from trainer.store.lookup import find_policy
 from trainer.store.settings import Settings
 
 STEP_DT = 0.02
@@ -65,41 +61,18 @@ class Replay:
         )
 
 
-def _sqlite_path(url: str) -> Path | None:
-    return Path(url.removeprefix("sqlite:///")) if url.startswith("sqlite:///") else None
-
-
 def load_replay(settings: Settings, experiment_id: int, policy_id: int, episode: int = 0) -> Replay:
     """The episode of ``policy_id`` (the ``PolicyRow.id`` the REST API lists); ValueError for bad ids."""
-    path = _sqlite_path(settings.url)
-    if path is not None and not path.exists():  # a viewer must not leave an empty database behind
-        raise ValueError(f"no database at {path} (set DAPPER_DATA_DIR or DAPPER_DATABASE_URL)")
-    db = Database(settings.url)
-    try:
-        with db.session() as s:
-            exp = s.get(ExperimentRow, experiment_id)
-            if exp is None:
-                raise ValueError(f"no experiment {experiment_id} in the database")
-            row = s.get(PolicyRow, policy_id)
-            if row is None or row.experiment_id != experiment_id:
-                known = s.execute(
-                    select(PolicyRow.id, PolicyRow.key)
-                    .where(PolicyRow.experiment_id == experiment_id)
-                    .order_by(PolicyRow.id)
-                ).all()
-                listing = ", ".join(f"{i} ({k})" for i, k in known) or "none yet"
-                raise ValueError(f"experiment {experiment_id} has no policy {policy_id}; its policies: {listing}")
-            info = {
-                "experiment_name": exp.name,
-                "key": row.key,
-                "kind": row.kind,
-                "iteration": row.iteration,
-                "features": dict(row.features or {}),
-                "d_pref": row.d_pref,
-            }
-            bank = MediaLayout(settings.media).path(row.checkpoint).with_suffix(".npz")
-    finally:
-        db.dispose()
+    record = find_policy(settings, experiment_id, policy_id)
+    info = {
+        "experiment_name": record.experiment_name,
+        "key": record.key,
+        "kind": record.kind,
+        "iteration": record.iteration,
+        "features": record.features,
+        "d_pref": record.d_pref,
+    }
+    bank = record.checkpoint.with_suffix(".npz")
     if not bank.is_file():
         raise ValueError(f"policy {info['key']} has no stored trajectory ({bank} is missing)")
     with np.load(bank) as data:

@@ -188,29 +188,23 @@
     }
   }
 
-  async function answer(choice) {
+  /* Send what the annotator did with the query on screen (an answer, a skip) and show the next query; a lost
+     connection leaves this one on screen to try again. */
+  async function settle(action, body, done, refused, lost) {
     if (!current || busy) return;
     const q = current;
     busy = true;
     setAnswering(false);
-    const button = document.querySelector(`.answer[data-choice="${choice}"]`);
-    button.classList.add("pressed");
-    setTimeout(() => button.classList.remove("pressed"), 250);
     try {
-      const r = await dapper.request("POST", `/api/v1/queries/${q.query_id}/label`, {
-        choice,
+      const r = await dapper.request("POST", `/api/v1/queries/${q.query_id}/${action}`, {
+        ...body,
         annotator: name,
         code: code || null,
       });
-      if (r.status === 200 || r.status === 201) {
-        lastAnswered = { id: q.query_id, batch: q.batch };
-        $("undo").hidden = false;
-        toast(`Saved: ${CHOICE_TEXT[choice]}`);
-      } else {
-        toast(`Not saved: ${dapper.detail(r)}`);
-      }
+      if (r.status === 200 || r.status === 201) done(q);
+      else toast(`${refused}: ${dapper.detail(r)}`);
     } catch {
-      toast("Connection lost: the answer was not saved, please answer again.");
+      toast(lost);
       busy = false;
       setAnswering(true);
       return;
@@ -220,33 +214,28 @@
     next();
   }
 
-  /* Skip: the query goes back unanswered (not "Can't decide", which is an answer); others come first for us. */
-  async function skip() {
+  function answer(choice) {
     if (!current || busy) return;
-    const q = current;
-    busy = true;
-    setAnswering(false);
-    try {
-      const r = await dapper.request("POST", `/api/v1/queries/${q.query_id}/skip`, {
-        annotator: name,
-        code: code || null,
-      });
-      if (r.status === 200) {
-        skipped.add(q.query_id);
-        sessionStorage.setItem(SKIPPED_KEY, JSON.stringify([...skipped]));
-        toast("Skipped: handed back unanswered.");
-      } else {
-        toast(`Not skipped: ${dapper.detail(r)}`);
-      }
-    } catch {
-      toast("Connection lost: nothing was skipped.");
-      busy = false;
-      setAnswering(true);
-      return;
-    }
-    current = null;
-    busy = false;
-    next();
+    const button = document.querySelector(`.answer[data-choice="${choice}"]`);
+    button.classList.add("pressed");
+    setTimeout(() => button.classList.remove("pressed"), 250);
+    const saved = (q) => {
+      lastAnswered = { id: q.query_id, batch: q.batch };
+      $("undo").hidden = false;
+      toast(`Saved: ${CHOICE_TEXT[choice]}`);
+    };
+    return settle("label", { choice }, saved, "Not saved",
+      "Connection lost: the answer was not saved, please answer again.");
+  }
+
+  /* Skip: the query goes back unanswered (not "Can't decide", which is an answer); others come first for us. */
+  function skip() {
+    const handedBack = (q) => {
+      skipped.add(q.query_id);
+      sessionStorage.setItem(SKIPPED_KEY, JSON.stringify([...skipped]));
+      toast("Skipped: handed back unanswered.");
+    };
+    return settle("skip", {}, handedBack, "Not skipped", "Connection lost: nothing was skipped.");
   }
 
   async function undo() {
