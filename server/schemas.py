@@ -139,6 +139,32 @@ class IterationOut(BaseModel):
     wall_s: float | None = None
 
 
+class AnnotatorOut(BaseModel):
+    """How one annotator answered in an experiment (``trainer.store.figures``)."""
+
+    model_config = ConfigDict(from_attributes=True)
+
+    name: str
+    labels: int
+    cant_decide_share: float
+    median_response_ms: float | None
+    skips: int
+    agreement: float | None
+    """Share of their labels that match the others' majority on the queries others answered too."""
+    first_label_at: datetime
+    last_label_at: datetime
+
+
+class AnnotatorsOut(BaseModel):
+    """How the annotators of an experiment answered, and how much they agree (several labels per query)."""
+
+    model_config = ConfigDict(from_attributes=True)
+
+    krippendorff_alpha: float | None
+    queries_with_several_labels: int
+    annotators: list[AnnotatorOut]
+
+
 class UndoOut(BaseModel):
     query_id: int
     undone: bool
@@ -191,8 +217,12 @@ class QueryOut(BaseModel):
     features_x: dict
     features_i: dict
     y: float | None = None
+    """The loop's label once the query has all its labels (several people's aggregated)."""
     choice: str | None = None
+    """The button pressed; with several labels, the one they agree on (None when they differ)."""
     annotator: str | None = None
+    """Who answered (several: comma-separated, in the order they answered)."""
+    labels: int = 0
     clip_x_url: str | None = None
     clip_i_url: str | None = None
 

@@ -182,6 +182,28 @@
     );
   }
 
+  function drawAnnotators(figures) {
+    const annotators = figures.annotators;
+    $("annotators-empty").hidden = annotators.length > 0;
+    $("agreement").textContent = figures.queries_with_several_labels
+      ? `Krippendorff's α ${dapper.num(figures.krippendorff_alpha)} over ${figures.queries_with_several_labels} ` +
+        "queries with several labels."
+      : "";
+    $("annotators").querySelector("tbody").replaceChildren(
+      ...annotators.map((a) => {
+        const row = document.createElement("tr");
+        cell(row, a.name);
+        cell(row, a.labels);
+        cell(row, `${Math.round(100 * a.cant_decide_share)} %`);
+        cell(row, a.median_response_ms === null ? "–" : `${(a.median_response_ms / 1000).toFixed(1)} s`);
+        cell(row, a.skips);
+        cell(row, a.agreement === null ? "–" : `${Math.round(100 * a.agreement)} %`);
+        cell(row, new Date(a.last_label_at).toLocaleString());
+        return row;
+      }),
+    );
+  }
+
   function showError(err) {
     $("exp-error").textContent = err instanceof Error ? err.message : String(err);
   }
@@ -199,16 +221,18 @@
       renderOverview(experiment);
       const key = `${experiment.metrics.iterations}/${experiment.metrics.labels}/${experiment.metrics.pending}`;
       if (key === seen) return;
-      const [iterations, policies, queries] = await Promise.all([
+      const [iterations, policies, queries, annotators] = await Promise.all([
         get(`${api}/iterations`),
         get(`${api}/policies`),
         get(`${api}/queries`),
+        get(`${api}/annotators`),
       ]);
       const names = Object.keys(taskTargets(experiment));
       drawCurves(iterations);
       drawFeatures(policies, taskTargets(experiment));
       drawQueries(queries, names);
       drawPolicies(policies, names);
+      drawAnnotators(annotators);
       seen = key;
     } catch (err) {
       showError(err);

@@ -18,6 +18,7 @@ from server.deps import DatabaseDep, ExperimentId, PolicyId, Researcher, Session
 from server.live import EVENT_STREAM, event_stream, progress_payload
 from server.routers.media import media_url
 from server.schemas import (
+    AnnotatorsOut,
     ExperimentAction,
     ExperimentCreate,
     ExperimentOut,
@@ -27,6 +28,8 @@ from server.schemas import (
     QueryOut,
     ReferenceOut,
 )
+from trainer.annotators import aggregate
+from trainer.store.figures import annotator_figures
 from trainer.store.media import MediaLayout
 from trainer.store.models import (
     QUERY_STATUSES,
@@ -186,8 +189,10 @@ def download_policy_export(
     return FileResponse(out, media_type="application/octet-stream", filename=out.name, background=cleanup)
 
 
-def query_out(q: QueryRow, keys: dict[int, str], names: dict[int, str], clips: dict[int, str]) -> QueryOut:
-    label = q.label
+def query_out(
+    q: QueryRow, keys: dict[int, str], names: dict[int, str], clips: dict[int, str], aggregation: str
+) -> QueryOut:
+    choices = {label.choice for label in q.labels}
     return QueryOut(
         id=q.id,
         iteration=q.iteration,
@@ -199,9 +204,10 @@ def query_out(q: QueryRow, keys: dict[int, str], names: dict[int, str], clips: d
         left_is_x=q.left_is_x,
         features_x=q.features_x,
         features_i=q.features_i,
-        y=label.y if label else None,
-        choice=label.choice if label else None,
-        annotator=names.get(label.annotator_id) if label else None,
+        y=aggregate([label.y for label in q.labels], aggregation) if q.status == "labelled" else None,
+        choice=choices.pop() if len(choices) == 1 else None,
+        annotator=", ".join(names[label.annotator_id] for label in q.labels) or None,
+        labels=len(q.labels),
         clip_x_url=media_url(clips[q.clip_x_id]) if q.clip_x_id in clips else None,
         clip_i_url=media_url(clips[q.clip_i_id]) if q.clip_i_id in clips else None,
     )
@@ -216,8 +222,17 @@ def _queries(session, experiment_id: int, status: str | None) -> Iterator[QueryO
     stmt = select(QueryRow).where(QueryRow.experiment_id == experiment_id).order_by(QueryRow.id)
     if status is not None:
         stmt = stmt.where(QueryRow.status == status)
+    aggregation = session.get(ExperimentRow, experiment_id).config.get("aggregation", "majority")
     for q in session.scalars(stmt):
-        yield query_out(q, keys, names, clips)
+        yield query_out(q, keys, names, clips, aggregation)
+
+
+@router.get("/{experiment_id}/annotators", response_model=AnnotatorsOut)
+def list_annotators(experiment_id: ExperimentId, session: SessionDep) -> AnnotatorsOut:
+    """Each annotator's answers, "can't decide" share, median response time, skips and agreement with the
+    others, the most answers first; Krippendorff's alpha over the queries with several labels."""
+    get_experiment(session, experiment_id)
+    return AnnotatorsOut.model_validate(annotator_figures(session, experiment_id))
 
 
 @router.get("/{experiment_id}/queries", response_model=list[QueryOut])

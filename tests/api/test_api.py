@@ -104,12 +104,14 @@ SETTINGS = {
     "method": "dapper-dm",
     "task": "low_crawl",
     "targets": {"body_height": 35.0, "gait_cycle_fl": 0.4},
-    "annotator": "noisy",
+    "annotator": "human",
     "threshold": 0.25,
     "preset": "tiny",
     "seed": 7,
     "max_queries": 30,
     "queries_per_iteration": 5,
+    "labels_per_query": 3,
+    "aggregation": "mean",
     "alpha": 2.0,
     "beta": 0.4,
     "seed_policies": 6,
@@ -159,7 +161,7 @@ def test_every_setting_is_settable_from_the_api_the_form_and_the_command_line(cl
     assert experiment_config(run).to_dict() == made["config"] | machine
     answered = {k: v for k, v in SETTINGS.items() if k not in ("annotator", "threshold")}
     up = dapper_parser().parse_args(["up", *_cli_flags(answered)])
-    assert experiment_config(up, annotator="noisy", threshold=0.25).to_dict() == made["config"] | {
+    assert experiment_config(up, annotator="human", threshold=0.25).to_dict() == made["config"] | {
         "nthread": None,
         "poll_interval": 1.0,
     }
@@ -623,3 +625,94 @@ def test_a_policy_export_refuses_bad_requests_with_404_or_422(client, tmp_path):
     checkpoint.write_bytes(b"not a policy")
     r = client.get(f"{base}/{policy_id}/export", headers=AUTH)
     assert r.status_code == 422 and "is not a saved policy" in r.json()["detail"]
+
+
+def test_annotator_figures_against_hand_computed_values(client):
+    """Answers, "can't decide" share, median response time (from the lease to the answer) and skips per person."""
+    from datetime import timedelta
+
+    from trainer.store.labels import lease_next_query, skip_query, submit_label
+    from trainer.store.models import utcnow
+
+    e = create(client, queries_per_iteration=5)
+    add_queries(client, e["id"], 5)
+    client.post(f"/api/v1/experiments/{e['id']}/start", headers=AUTH)
+    t0 = utcnow()
+    # ann answers three queries in 1, 3 and 8 s (one "can't decide"); bob skips one, then answers one in 2 s.
+    plan = [("ann", "left", 1), ("ann", "cant_decide", 3), ("ann", "right", 8), ("bob", None, 0), ("bob", "left", 2)]
+    with client.app.state.db.session() as s:
+        for k, (who, choice, seconds) in enumerate(plan):
+            now = t0 + timedelta(seconds=10 * k)
+            q = lease_next_query(s, e["id"], who, 60.0, now=now)
+            if choice is None:
+                skip_query(s, q.id, who, now=now)
+            else:
+                submit_label(s, q.id, who, choice, now=now + timedelta(seconds=seconds))
+    out = client.get(f"/api/v1/experiments/{e['id']}/annotators", headers=AUTH).json()
+    figures = out["annotators"]
+    assert [(f["name"], f["labels"], f["cant_decide_share"], f["median_response_ms"], f["skips"]) for f in figures] == [
+        ("ann", 3, 1 / 3, 3000.0, 0),
+        ("bob", 1, 0.0, 2000.0, 1),
+    ]
+    assert all(f["first_label_at"].endswith("Z") and f["first_label_at"] <= f["last_label_at"] for f in figures)
+    assert (out["krippendorff_alpha"], out["queries_with_several_labels"], figures[0]["agreement"]) == (None, 0, None)
+    assert client.get(f"/api/v1/experiments/{e['id']}/annotators").status_code == 401
+    assert client.get("/api/v1/experiments/999/annotators", headers=AUTH).status_code == 404
+
+
+def test_several_annotators_per_query_aggregated_and_their_agreement(client):
+    """labels_per_query 2: a query goes to two different people, never twice to one, a third gets nothing; the loop
+    takes the majority (a tie: can't decide); agreement against hand-computed values."""
+    e = create(client, queries_per_iteration=4, labels_per_query=2)
+    add_queries(client, e["id"], 4)
+    client.post(f"/api/v1/experiments/{e['id']}/start", headers=AUTH)
+    url = f"/api/v1/experiments/{e['id']}/queries/next"
+
+    def answer(who: str, choice: str) -> int:
+        q = client.get(url, params={"annotator": who}).json()
+        r = client.post(f"/api/v1/queries/{q['query_id']}/label", json={"choice": choice, "annotator": who})
+        assert r.status_code == 201, r.text
+        return q["query_id"]
+
+    # ann answers all four, then has nothing left; bob answers the same four; cid finds nothing.
+    ann = [answer("ann", c) for c in ("left", "right", "left", "cant_decide")]
+    assert client.get(url, params={"annotator": "ann"}).status_code == 204
+    bob = [answer("bob", c) for c in ("left", "right", "right", "cant_decide")]
+    assert sorted(ann) == sorted(bob)
+    assert client.get(url, params={"annotator": "cid"}).status_code == 204
+    queries = {q["id"]: q for q in client.get(f"/api/v1/experiments/{e['id']}/queries", headers=AUTH).json()}
+    assert [(queries[q]["labels"], queries[q]["annotator"]) for q in ann] == [(2, "ann, bob")] * 4
+    left_is_x = {q: queries[q]["left_is_x"] for q in ann}
+    y_left = {q: 1.0 if left_is_x[q] else 0.0 for q in ann}
+    expected = [y_left[ann[0]], 1.0 - y_left[ann[1]], 0.5, 0.5]  # agree, agree, a tie -> can't decide, agree
+    assert [queries[q]["y"] for q in ann] == expected
+    assert [queries[q]["choice"] for q in ann] == ["left", "right", None, "cant_decide"]
+
+    # What the loop receives: the same aggregated labels, keyed by the loop's query ids.
+    annotator = DatabaseAnnotator(client.app.state.db, e["id"], seed=0, undo_grace_s=0.0)
+    annotator._outstanding = list(range(4))
+    assert sorted(annotator.collect().values()) == sorted(expected)
+
+    # Krippendorff's alpha (nominal) by hand: values per query (ann, bob), y in {0, 0.5, 1}; three pairs agree, one
+    # pairs a 1 with a 0 (or 0 with 1). n = 8 pairable values; D_o = 2/8; with the query order above the counts are
+    # {yl: 3, 1-yl: 3, 0.5: 2} when q1 and q2 put x on the same side, and D_e = 2 (3*3 + 3*2 + 3*2) / 56 = 0.75.
+    ys = [(y_left[ann[0]], y_left[ann[0]]), (1 - y_left[ann[1]],) * 2, (y_left[ann[2]], 1 - y_left[ann[2]]), (0.5, 0.5)]
+    values = [v for pair in ys for v in pair]
+    counts = [values.count(v) for v in set(values)]
+    n = len(values)
+    expected_disagreement = (n * n - sum(c * c for c in counts)) / (n * (n - 1))
+    alpha = 1 - (2 / n) / expected_disagreement
+    out = client.get(f"/api/v1/experiments/{e['id']}/annotators", headers=AUTH).json()
+    assert out["queries_with_several_labels"] == 4
+    assert out["krippendorff_alpha"] == pytest.approx(alpha)
+    assert {f["name"]: f["agreement"] for f in out["annotators"]} == {"ann": 0.75, "bob": 0.75}
+
+
+def test_several_labels_per_query_need_people(client):
+    r = client.post(
+        "/api/v1/experiments", json={"annotator": "simulated", "labels_per_query": 2, "preset": "tiny"}, headers=AUTH
+    )
+    assert (
+        r.status_code == 422
+        and r.json()["detail"] == "labels_per_query above 1 needs people to answer: use annotator human"
+    )

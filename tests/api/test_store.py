@@ -60,7 +60,7 @@ def test_migrations_build_the_schema_on_a_real_file(tmp_path):
     con = sqlite3.connect(tmp_path / "dapper.db")
     tables = {r[0] for r in con.execute("select name from sqlite_master where type='table'")}
     assert {"experiments", "iterations", "policies", "clips", "queries", "labels", "annotators"} <= tables
-    assert con.execute("select version_num from alembic_version").fetchone() == ("0003",)
+    assert con.execute("select version_num from alembic_version").fetchone() == ("0004",)
     assert con.execute("pragma journal_mode").fetchone() == ("wal",)
     Database(db.url).dispose()  # migrating again is a no-op
     # The migrations build what the models say: nothing for autogenerate to add, drop or change.

@@ -102,6 +102,11 @@ new MutationObserver(() => toasts.push(document.querySelector('#toast').textCont
 """Record the page's toasts in ``window.toasts``."""
 
 
+def unanswered(platform, eid: int) -> list[dict]:
+    rows = platform.http.get(f"/api/v1/experiments/{eid}/queries", headers=AUTH).json()
+    return [q for q in rows if q["status"] != "labelled"]
+
+
 def leased_ids(platform, eid: int) -> list[int]:
     leased = platform.http.get(f"/api/v1/experiments/{eid}/queries", params={"status": "leased"}, headers=AUTH)
     return sorted(q["id"] for q in leased.json())
@@ -163,6 +168,8 @@ def test_label_page_with_a_live_trainer(platform, page, browser):
     clips_play(page)
 
     # Skip (S) hands the query back unanswered: another one is shown; the skipped one is pending, not labelled.
+    # (Another one: the worker adds a batch's queries as it renders their clips, so wait for a second one first.)
+    wait_until(lambda: len(unanswered(platform, eid)) >= 2, timeout=120, what="a second query of the batch")
     skipped = on_screen(platform, eid)
     page.keyboard.press("s")
     wait_until(lambda: (ids := leased_ids(platform, eid)) and skipped["id"] not in ids, what="the next query")
@@ -278,6 +285,8 @@ def dashboard(platform, browser, eid: int) -> None:
     assert pg.locator("#plot-features path").count() >= 10, "the seed policies are missing"
     assert pg.locator("#policies tbody tr").count() >= 11
     assert "alice" in pg.inner_text("#queries")
+    (annotator,) = pg.locator("#annotators tbody tr").all()  # the one person, with how she answered
+    assert annotator.locator("td").first.inner_text() == "alice" and annotator.locator("td").nth(1).inner_text() == "5"
     pg.wait_for_function("[...document.querySelectorAll('#latest video')].every(v => v.readyState >= 2)")
     with pg.expect_download() as download:
         pg.click("#export")

@@ -23,7 +23,7 @@ import pytest
 from live_platform import AUTH, TOKEN, free_port
 
 CHECKOUT = Path(__file__).resolve().parents[2]
-PACKAGES = ("trainer", "server", "labeling_ui")
+PACKAGES = ("trainer", "server", "labeling_ui", "dapper_client")
 MIGRATIONS = "trainer/store/migrations"
 NOT_SOURCE = shutil.ignore_patterns(
     ".git", ".venv", "build", "dist", "*.egg-info", "__pycache__", "*.pyc", ".*_cache", "data", "runs"
@@ -31,9 +31,10 @@ NOT_SOURCE = shutil.ignore_patterns(
 """What a fresh clone lacks: version control, environments, build outputs, caches and the data of local runs."""
 
 WHERE = """
-import json, alembic.command, labeling_ui, server, trainer
+import json, alembic.command, dapper_client, labeling_ui, server, trainer
 from trainer.store.db import ALEMBIC_DIR
 print(json.dumps({"trainer": trainer.__file__, "server": server.__file__, "labeling_ui": labeling_ui.__file__,
+                  "dapper_client": dapper_client.__file__,
                   "alembic": alembic.command.__file__, "migrations": str(ALEMBIC_DIR)}))
 """
 """Where the subprocess environment imports the project and Alembic from, and where db.py finds the migrations."""

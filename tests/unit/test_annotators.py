@@ -103,3 +103,16 @@ def test_overconfident_answers_firmly_even_when_it_should_not():
     close = labels((45, 0), (44, 0))
     decided = close[close != 0.5]
     assert 0.35 < (decided == 1.0).mean() < 0.75
+
+
+def test_several_labels_aggregate_by_majority_or_mean():
+    from trainer.annotators import aggregate
+
+    assert aggregate([1.0, 1.0, 0.0]) == 1.0
+    assert aggregate([1.0, 0.0]) == 0.5  # a tie: can't decide
+    assert aggregate([0.5, 0.5, 1.0]) == 0.5
+    assert aggregate([1.0, 0.5]) == 0.5
+    assert aggregate([0.0]) == 0.0
+    assert aggregate([1.0, 1.0, 0.5], "mean") == pytest.approx(2.5 / 3)
+    with pytest.raises(ValueError, match="no label"):
+        aggregate([])

@@ -1,6 +1,14 @@
 """Annotators behind one asynchronous interface (``Annotator``), and the scripted ones."""
 
-from trainer.annotators.base import LABELS, Annotator, InstantAnnotator, Query, collect_answers
+from trainer.annotators.base import (
+    AGGREGATIONS,
+    LABELS,
+    Annotator,
+    InstantAnnotator,
+    Query,
+    aggregate,
+    collect_answers,
+)
 from trainer.annotators.simulated import (
     THRESHOLDS,
     NoisyAnnotator,
@@ -24,6 +32,7 @@ def make_annotator(kind: str, task, threshold: float, seed: int = 0) -> Annotato
 
 
 __all__ = [
+    "AGGREGATIONS",
     "ANNOTATOR_KINDS",
     "LABELS",
     "THRESHOLDS",
@@ -33,6 +42,7 @@ __all__ = [
     "OverconfidentAnnotator",
     "Query",
     "SimulatedAnnotator",
+    "aggregate",
     "collect_answers",
     "make_annotator",
     "parse_threshold",

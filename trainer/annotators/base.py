@@ -16,6 +16,20 @@ from typing import Protocol
 import numpy as np
 
 LABELS = (0.0, 0.5, 1.0)
+AGGREGATIONS = ("majority", "mean")
+
+
+def aggregate(labels: Sequence[float], how: str = "majority") -> float:
+    """The loop's one label from several people's: "majority", the most given answer ("can't decide", 0.5, when
+    two answers are given equally often), or "mean", the mean y (the share preferring x, ties counting half)."""
+    if not labels:
+        raise ValueError("no label to aggregate")
+    if how == "mean":
+        return float(np.mean(labels))
+    counts = {y: list(labels).count(y) for y in LABELS}
+    top = max(counts.values())
+    winners = [y for y, n in counts.items() if n == top]
+    return winners[0] if len(winners) == 1 else 0.5
 
 
 @dataclass

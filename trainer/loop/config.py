@@ -11,7 +11,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from trainer.annotators import ANNOTATOR_KINDS, Query, parse_threshold
+from trainer.annotators import AGGREGATIONS, ANNOTATOR_KINDS, Query, parse_threshold
 from trainer.features.extractor import d_pref, policy_features
 from trainer.features.tasks import TASKS, Task, custom_task, get_task, named
 from trainer.loop.methods import METHODS, Method, get_method
@@ -65,6 +65,20 @@ class ExperimentConfig:
     max_queries: int = option(500, "stop after this many labels", minimum=1, maximum=100_000, group=BASIC)
     queries_per_iteration: int = option(10, "N, queries per iteration", minimum=1, maximum=1000, group=BASIC)
     """N."""
+    labels_per_query: int = option(
+        1,
+        "labels each query needs, from different people, before the loop takes it (several: agreement is measured)",
+        minimum=1,
+        maximum=20,
+        group=BASIC,
+    )
+    aggregation: str = option(
+        "majority",
+        "how several labels of a query make the loop's one: the most given answer (a tie: can't decide) or their "
+        "mean y",
+        choices=AGGREGATIONS,
+        group=BASIC,
+    )
     alpha: float = option(
         5.0, "query-sampling temperature (the paper's 1e-3 samples uniformly)", minimum=0.0, maximum=1000.0
     )
@@ -187,6 +201,8 @@ class ExperimentConfig:
             if opt.kind != "threshold":
                 opt.check(getattr(self, opt.name))
         self.task_spec  # noqa: B018 (the check: an unknown task, or bad targets, raises)
+        if self.labels_per_query > 1 and self.annotator != "human":
+            raise ValueError("labels_per_query above 1 needs people to answer: use annotator human")
         training = get_preset(self.preset)
         seeds = self.seed_policies
         if seeds is None:

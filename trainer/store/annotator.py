@@ -8,12 +8,12 @@ from datetime import timedelta
 import numpy as np
 from sqlalchemy import select
 
-from trainer.annotators.base import Query
+from trainer.annotators.base import Query, aggregate
 from trainer.features.extractor import policy_features
 from trainer.features.tasks import named
 from trainer.store.db import Database
 from trainer.store.media import ExperimentMedia
-from trainer.store.models import ClipRow, LabelRow, PolicyRow, QueryRow, utcnow
+from trainer.store.models import ClipRow, ExperimentRow, PolicyRow, QueryRow, utcnow
 
 
 class DatabaseAnnotator:
@@ -21,7 +21,8 @@ class DatabaseAnnotator:
 
     ``request`` stores each query with a random side mapping (x on the left or the right) and its clips when a
     renderer is given; ``collect`` hands
-    the loop a batch only when every query of it is answered and the newest answer is ``undo_grace_s`` old, and
+    the loop a batch only when every query of it has its labels (``labels_per_query``, aggregated into one by the
+    experiment's ``aggregation``) and the newest answer is ``undo_grace_s`` old, and
     closes the batch in the same transaction, so an annotator can still undo their last answer for a moment and
     an undo never races the worker.
     """
@@ -119,18 +120,20 @@ class DatabaseAnnotator:
         if not self._outstanding:
             return {}
         with self.db.session() as s:
-            rows = s.execute(
-                select(QueryRow, LabelRow)
-                .join(LabelRow, LabelRow.query_id == QueryRow.id, isouter=True)
-                .where(QueryRow.experiment_id == self.experiment_id, QueryRow.loop_query_id.in_(self._outstanding))
+            experiment = s.get(ExperimentRow, self.experiment_id)
+            how = experiment.config.get("aggregation", "majority")
+            queries = s.scalars(
+                select(QueryRow).where(
+                    QueryRow.experiment_id == self.experiment_id, QueryRow.loop_query_id.in_(self._outstanding)
+                )
             ).all()
-            if len(rows) < len(self._outstanding) or any(label is None for _, label in rows):
+            if len(queries) < len(self._outstanding) or any(q.status != "labelled" for q in queries):
                 return {}
-            newest = max(label.created_at for _, label in rows)
+            newest = max(label.created_at for q in queries for label in q.labels)
             if utcnow() - newest < timedelta(seconds=self.undo_grace_s):
                 return {}
-            for query, _ in rows:
+            for query in queries:
                 query.closed = True
-            answers = {query.loop_query_id: label.y for query, label in rows}
+            answers = {q.loop_query_id: aggregate([label.y for label in q.labels], how) for q in queries}
         self._outstanding = []
         return answers

@@ -16,7 +16,7 @@ from sqlalchemy.orm import Session
 
 from trainer.store.choices import CHOICES, canonical_label
 from trainer.store.errors import Conflict, Forbidden, InvalidInput, NotFound
-from trainer.store.models import AnnotatorRow, LabelRow, QueryRow, SkipRow, utcnow
+from trainer.store.models import AnnotatorRow, ExperimentRow, LabelRow, QueryRow, SkipRow, utcnow
 
 
 def get_annotator(session: Session, name: str) -> AnnotatorRow:
@@ -60,7 +60,8 @@ def lease_next_query(
     if mine is not None and mine.lease_expires_at > now:
         mine.lease_expires_at = now + timedelta(seconds=lease_seconds)
         return mine
-    free = select(QueryRow).where(QueryRow.experiment_id == experiment_id, free_to_lease(now))
+    answered = select(LabelRow.id).where(LabelRow.query_id == QueryRow.id, LabelRow.annotator_id == annotator.id)
+    free = select(QueryRow).where(QueryRow.experiment_id == experiment_id, free_to_lease(now), ~answered.exists())
     skipped = (SkipRow.query_id == QueryRow.id) & (SkipRow.annotator_id == annotator.id)
     query = session.scalar(
         free.where(~select(SkipRow.query_id).where(skipped).exists())
@@ -107,10 +108,11 @@ def submit_label(
     if query is None:
         raise NotFound(f"no query {query_id}")
     annotator = get_annotator(session, annotator_name)
-    if query.label is not None:
-        if query.label.annotator_id == annotator.id and query.label.choice == choice:
-            return LabelResult(query.label, created=False)
-        raise Conflict(f"query {query_id} already has a different answer")
+    mine = own_label(query, annotator)
+    if mine is not None:
+        if mine.choice == choice:
+            return LabelResult(mine, created=False)
+        raise Conflict(f"query {query_id} already has a different answer from {annotator.name!r}")
     if query.status != "leased" or query.leased_to != annotator.id:
         raise Conflict(f"query {query_id} is not leased to {annotator.name!r}; ask for the next query first")
     leased_at = query.leased_at
@@ -124,24 +126,38 @@ def submit_label(
         created_at=now,
     )
     session.add(label)
-    query.status, query.lease_expires_at = "labelled", None
+    query.labels.append(label)
+    if len(query.labels) >= labels_needed(session, query):
+        query.status, query.lease_expires_at = "labelled", None
+    else:  # back to the pool, for someone who has not answered it
+        query.status, query.leased_to, query.leased_at, query.lease_expires_at = "pending", None, None, None
     session.flush()
     return LabelResult(label, created=True)
+
+
+def own_label(query: QueryRow, annotator: AnnotatorRow) -> LabelRow | None:
+    return next((label for label in query.labels if label.annotator_id == annotator.id), None)
+
+
+def labels_needed(session: Session, query: QueryRow) -> int:
+    """The experiment's ``labels_per_query`` (1 for experiments older than the setting)."""
+    return int(session.get(ExperimentRow, query.experiment_id).config.get("labels_per_query", 1))
 
 
 def undo_label(session: Session, query_id: int, annotator_name: str, lease_seconds: float = 300.0) -> QueryRow:
     """Delete one's own label while its batch is still open (the worker has not taken it); the query goes back
     to being leased to them."""
     query = session.get(QueryRow, query_id)
-    if query is None or query.label is None:
+    if query is None or not query.labels:
         raise NotFound(f"query {query_id} has no answer to undo")
     annotator = get_annotator(session, annotator_name)
-    if query.label.annotator_id != annotator.id:
+    mine = own_label(query, annotator)
+    if mine is None:
         raise Forbidden(f"query {query_id} was answered by someone else")
     if query.closed:
         raise Conflict(f"the batch of query {query_id} is closed: its labels are in use")
-    session.delete(query.label)
-    query.label = None
+    query.labels.remove(mine)
+    session.delete(mine)
     now = utcnow()
     query.status, query.leased_to, query.leased_at = "leased", annotator.id, now
     query.lease_expires_at = now + timedelta(seconds=lease_seconds)
@@ -170,7 +186,7 @@ def skip_query(session: Session, query_id: int, annotator_name: str, now: dateti
     if query is None:
         raise NotFound(f"no query {query_id}")
     annotator = get_annotator(session, annotator_name)
-    if query.label is not None:
+    if own_label(query, annotator) is not None:
         raise Conflict(f"query {query_id} is answered already; undo the answer first")
     skip = session.get(SkipRow, (query.id, annotator.id))
     if query.status != "leased" or query.leased_to != annotator.id:

@@ -161,14 +161,16 @@ class QueryRow(Base):
     leased_at: Mapped[datetime | None] = mapped_column(UTCDateTime(), nullable=True)
     created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
 
-    label: Mapped[LabelRow | None] = relationship(back_populates="query", uselist=False)
+    labels: Mapped[list[LabelRow]] = relationship(back_populates="query", order_by="LabelRow.id")
+    """One per annotator who answered; the query is labelled when it has its experiment's ``labels_per_query``."""
 
 
 class LabelRow(Base):
     __tablename__ = "labels"
+    __table_args__ = (UniqueConstraint("query_id", "annotator_id", name="uq_labels_query_annotator"),)
 
     id: Mapped[int] = mapped_column(primary_key=True)
-    query_id: Mapped[int] = mapped_column(ForeignKey("queries.id", ondelete="CASCADE"), unique=True)
+    query_id: Mapped[int] = mapped_column(ForeignKey("queries.id", ondelete="CASCADE"), index=True)
     annotator_id: Mapped[int] = mapped_column(ForeignKey("annotators.id"))
     choice: Mapped[str] = mapped_column(String(20))
     """What was pressed: left, right or cant_decide."""
@@ -179,7 +181,7 @@ class LabelRow(Base):
     """From the lease (the clips being served) to the answer."""
     created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
 
-    query: Mapped[QueryRow] = relationship(back_populates="label")
+    query: Mapped[QueryRow] = relationship(back_populates="labels")
 
 
 class SkipRow(Base):

@@ -79,7 +79,7 @@ class PlatformAnnotator(DatabaseAnnotator):
                         QueryRow.experiment_id == self.experiment_id, QueryRow.loop_query_id == loop_id
                     )
                 )
-                if q.label is None:
+                if not q.labels:
                     lease_query(q, get_annotator(s, name), 60.0)
                     submit_label(s, q.id, name, choice_for(y, q.left_is_x))
 
