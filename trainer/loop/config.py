@@ -59,25 +59,15 @@ class ExperimentConfig:
         kind="threshold",
         group=BASIC,
     )
-    """d_disc below which the simulated annotators answer "can't decide" (medium)."""
     preset: str = option("fast", "training preset (tiny is for tests)", choices=tuple(PRESETS), group=BASIC)
     seed: int = option(0, "the run's seed; every draw derives from it", minimum=0, maximum=SEED_MAX, group=BASIC)
     max_queries: int = option(500, "stop after this many labels", minimum=1, maximum=100_000, group=BASIC)
     queries_per_iteration: int = option(10, "N, queries per iteration", minimum=1, maximum=1000, group=BASIC)
-    """N."""
     labels_per_query: int = option(
-        1,
-        "labels each query needs, from different people, before the loop takes it (several: agreement is measured)",
-        minimum=1,
-        maximum=20,
-        group=BASIC,
+        1, "labels each query needs from different people", minimum=1, maximum=20, group=BASIC
     )
     aggregation: str = option(
-        "majority",
-        "how several labels of a query make the loop's one: the most given answer (a tie: can't decide) or their "
-        "mean y",
-        choices=AGGREGATIONS,
-        group=BASIC,
+        "majority", "several labels as one: the most given (a tie: can't decide) or mean y", choices=AGGREGATIONS
     )
     alpha: float = option(
         5.0, "query-sampling temperature (the paper's 1e-3 samples uniformly)", minimum=0.0, maximum=1000.0
@@ -94,7 +84,6 @@ class ExperimentConfig:
         maximum=1000,
         none_means="10 with the gait action space, 0 with raw joints",
     )
-    """Archive seeds for policy-to-policy methods; None: 10 with the gait action space, 0 with raw joints."""
     convergence: float = option(
         0.02, "d_pref below which a learned policy counts as converged", minimum=0.0, maximum=1.0
     )
