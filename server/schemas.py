@@ -176,13 +176,6 @@ class ReleaseOut(BaseModel):
     """False when the lease had already ended or was someone else's."""
 
 
-class SkipIn(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-
-    annotator: str = Field(min_length=1, max_length=100)
-    code: str | None = None
-
-
 class SkipOut(BaseModel):
     query_id: int
     skipped: bool
@@ -266,19 +259,17 @@ class NextQuery(BaseModel):
     lease_expires_at: datetime
 
 
-class LabelIn(BaseModel):
+class AnnotatorIn(BaseModel):
+    """Who sends a request about a query (release, skip): the annotator's name and the experiment's access code."""
+
     model_config = ConfigDict(extra="forbid")
 
+    annotator: str = Field(min_length=1, max_length=100)
+    code: str | None = None
+
+
+class LabelIn(AnnotatorIn):
     choice: Literal["left", "right", "cant_decide"]
-    annotator: str = Field(min_length=1, max_length=100)
-    code: str | None = None
-
-
-class ReleaseIn(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-
-    annotator: str = Field(min_length=1, max_length=100)
-    code: str | None = None
 
 
 class LabelOut(BaseModel):

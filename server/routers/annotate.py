@@ -14,12 +14,11 @@ from server.live import EVENT_STREAM, event_stream, progress_payload
 from server.routers.media import media_url
 from server.schemas import (
     AnnotationState,
+    AnnotatorIn,
     LabelIn,
     LabelOut,
     NextQuery,
-    ReleaseIn,
     ReleaseOut,
-    SkipIn,
     SkipOut,
     UndoOut,
 )
@@ -164,7 +163,7 @@ def undo(
 
 
 @router.post("/queries/{query_id}/release")
-def release(query_id: QueryId, body: ReleaseIn, session: SessionDep) -> ReleaseOut:
+def release(query_id: QueryId, body: AnnotatorIn, session: SessionDep) -> ReleaseOut:
     """Hand a leased query back now; the label page sends this when its tab is closed or left."""
     query = session.get(QueryRow, query_id)
     if query is None:
@@ -175,7 +174,7 @@ def release(query_id: QueryId, body: ReleaseIn, session: SessionDep) -> ReleaseO
 
 
 @router.post("/queries/{query_id}/skip")
-def skip(query_id: QueryId, body: SkipIn, session: SessionDep) -> SkipOut:
+def skip(query_id: QueryId, body: AnnotatorIn, session: SessionDep) -> SkipOut:
     """Hand the query back without answering it (unlike *Can't decide*, which is an answer). The same annotator
     gets every other free query first and this one again only when nothing else is left; anyone else may take it
     at once. The loop and the export never see a skip."""

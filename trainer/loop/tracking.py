@@ -2,10 +2,10 @@
 in the run's ``tb/`` folder, so that ``tensorboard --logdir runs/`` shows every run of a sweep side by side.
 
 Tags: ``loop/<metric>`` at step = iteration (d_pref, decided share, fit statistics, timings: every number of the
-iteration's ``iterations.jsonl`` line), and ``policy.<metric>/it-XXXX`` at step = the learner's iteration j, one
-curve per policy in each metric's group (return, task reward, constraint costs, Lagrange multipliers, losses,
-entropy and KL where the learner reports them). A resumed run appends a new event file; the steps of an iteration
-that was interrupted are written again, and TensorBoard shows the later values.
+iteration's ``iterations.jsonl`` line), and ``policy.<metric>/it-0007`` (iteration 7's policy) at step = the
+learner's iteration j, one curve per policy in each metric's group (return, task reward, constraint costs,
+Lagrange multipliers, losses, entropy and KL where the learner reports them). A resumed run appends a new event
+file; the steps of an iteration that was interrupted are written again, and TensorBoard shows the later values.
 """
 
 from __future__ import annotations

@@ -125,8 +125,7 @@ def submit_label(
         response_ms=int((now - leased_at).total_seconds() * 1000) if leased_at else None,
         created_at=now,
     )
-    session.add(label)
-    query.labels.append(label)
+    query.labels.append(label)  # the relationship adds it to the session
     if len(query.labels) >= labels_needed(session, query):
         query.status, query.lease_expires_at = "labelled", None
     else:  # back to the pool, for someone who has not answered it
