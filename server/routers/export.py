@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import io
 from collections.abc import Iterator
+from datetime import datetime, timedelta
 from typing import Literal
 
 from fastapi import APIRouter, Query
@@ -45,10 +46,18 @@ def label_records(session, experiment_id: int) -> Iterator[LabelRecord]:
             y=label.y,
             choice=label.choice,
             annotator=names[label.annotator_id],
-            shown_at=q.leased_at,
+            shown_at=shown_at(q, label),
             answered_at=label.created_at,
             response_ms=label.response_ms,
         )
+
+
+def shown_at(query: QueryRow, label: LabelRow) -> datetime | None:
+    """When this label's annotator was shown the clips: the response time counts from that lease. The query's own
+    lease fields belong to whoever held it last, another person where a query takes several labels."""
+    if label.response_ms is None:
+        return query.leased_at
+    return label.created_at - timedelta(milliseconds=label.response_ms)
 
 
 CSV_COLUMNS = [

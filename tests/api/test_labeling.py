@@ -329,6 +329,13 @@ def test_several_annotators_per_query_aggregated_and_their_agreement(client):
     expected = [y_left[ann[0]], 1.0 - y_left[ann[1]], 0.5, 0.5]  # agree, agree, a tie -> can't decide, agree
     assert [queries[q]["y"] for q in ann] == expected
     assert [queries[q]["choice"] for q in ann] == ["left", "right", None, "cant_decide"]
+    # The export's shown_at is each person's own lease: ann saw every query before bob was shown any.
+    records = [
+        json.loads(line) for line in client.get(f"/api/v1/experiments/{e['id']}/export", headers=AUTH).text.splitlines()
+    ]
+    shown = {(r["annotator"], r["query_id"]): r["shown_at"] for r in records}
+    assert all(r["shown_at"] <= r["answered_at"] for r in records)
+    assert max(shown["ann", q] for q in ann) < min(shown["bob", q] for q in ann)
 
     # What the loop receives: the same aggregated labels, keyed by the loop's query ids.
     annotator = DatabaseAnnotator(client.app.state.db, e["id"], seed=0, undo_grace_s=0.0)
