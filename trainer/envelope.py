@@ -28,7 +28,9 @@ SWEEPS: dict[str, tuple[float, ...]] = {
     "phase_fl_rl": (0.0, 12.5, 25.0, 37.5, 50.0, 62.5, 75.0, 87.5, 100.0),
     "phase_fl_rr": (0.0, 12.5, 25.0, 37.5, 50.0, 62.5, 75.0, 87.5, 100.0),
 }
-"""Commanded values in table units, spanning each feature's [min, max]."""
+"""Commanded values in table units, spanning each feature's [min, max]: the paper's table (dapper's own features
+are commanded by the swing height and speed, which the constraints fix)."""
+SWEPT = tuple(FEATURES[FEATURE_INDEX[name]] for name in SWEEPS)
 REACHED = 0.9
 """Constraint satisfaction at which a commanded value counts as reachable while walking within the constraints."""
 
@@ -87,7 +89,7 @@ def envelope(preset: str = "fast", episodes: int = 64, seed: int = 1) -> list[di
 def reachable_ranges(rows: list[dict]) -> dict[str, dict]:
     """Per feature: the table's range and the span of achieved means over rows within the budgets (>= REACHED)."""
     spans = {}
-    for spec in FEATURES:
+    for spec in SWEPT:
         ok = [r["achieved_mean"] for r in rows if r["feature"] == spec.name and r["constraint_satisfaction"] >= REACHED]
         spans[spec.name] = {
             "table": [spec.low, spec.high],
@@ -107,7 +109,7 @@ def envelope_markdown(rows: list[dict], spans: dict[str, dict]) -> str:
         "| feature | table range | reached within the budgets |",
         "|---|---|---|",
     ]
-    for spec in FEATURES:
+    for spec in SWEPT:
         span = spans[spec.name]["reached_within_budgets"]
         text = "nothing" if span is None else f"{span[0]:g} to {span[1]:g}"
         lines.append(f"| {spec.name} | {spec.low:g} to {spec.high:g} {spec.unit} | {text} {spec.unit} |")
@@ -131,7 +133,7 @@ def envelope_figure(rows: list[dict], path: Path) -> Path:
 
     fig = Figure(figsize=(13, 7.5), layout="constrained")
     axes = fig.subplots(2, 3).ravel()
-    for ax, spec in zip(axes, FEATURES, strict=True):
+    for ax, spec in zip(axes, SWEPT, strict=True):
         sel = [r for r in rows if r["feature"] == spec.name]
         x = np.array([r["commanded"] for r in sel])
         y = np.array([r["achieved_mean"] for r in sel])

@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from trainer.envelope import command_action, reachable_ranges
+from trainer.envelope import SWEEPS, command_action, reachable_ranges
 from trainer.features.tasks import FEATURE_INDEX
 from trainer.rl.config import get_preset
 from trainer.rl.evaluate import generate_trajectories
@@ -84,7 +84,7 @@ def test_bench_envelope_writes_the_table_and_the_figure(tmp_path):
     proc = subprocess.run([*cmd, "--out", str(tmp_path)], capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
     saved = json.loads((tmp_path / "envelope.json").read_text())
-    assert len(saved["rows"]) == 9 + 9 + 7 + 3 * 9 and set(saved["reachable"]) == set(FEATURE_INDEX)
+    assert len(saved["rows"]) == 9 + 9 + 7 + 3 * 9 and set(saved["reachable"]) == set(SWEEPS)
     assert {"commanded", "achieved_mean", "achieved_std", "constraint_satisfaction", "fall_rate"} <= set(
         saved["rows"][0]
     )

@@ -10,6 +10,7 @@ import pytest
 from trainer.features import FeatureExtractor, d_disc, d_pref, get_task, normalise, policy_features
 
 DT = 0.02
+FOOT_RADIUS = 0.03
 
 
 def contacts(period_steps: int, offsets_steps: tuple[int, int, int, int], duty: float, n_steps: int) -> np.ndarray:
@@ -19,11 +20,16 @@ def contacts(period_steps: int, offsets_steps: tuple[int, int, int, int], duty: 
     return phase < duty
 
 
-def run(seq: np.ndarray, height: float = 0.45, incline: float = 0.0) -> np.ndarray:
-    ex = FeatureExtractor(1, DT)
+def run(
+    seq: np.ndarray, height: float = 0.45, incline: float = 0.0, feet: np.ndarray | None = None
+) -> np.ndarray:
+    """Features (T, N_FEATURES) of one robot given contacts (T, 4) and optionally foot centres (T, 4, 3)."""
+    ex = FeatureExtractor(1, DT, FOOT_RADIUS)
+    feet = np.zeros((len(seq), 4, 3)) if feet is None else feet
     out = []
     for k, c in enumerate(seq):
-        out.append(ex.update(np.array([k * DT]), c[None], np.array([height]), np.array([incline]))[0])
+        args = np.array([k * DT]), c[None], np.array([height]), np.array([incline]), feet[k][None], np.zeros((1, 2))
+        out.append(ex.update(*args)[0])
     return np.array(out)
 
 
@@ -51,13 +57,13 @@ def test_quarter_offsets_crawl():
     seq = contacts(40, (0, 20, 30, 10), duty=0.75, n_steps=400)
     last = run(seq)[-1]
     assert last[2] == pytest.approx(0.8)
-    assert last[3:] == pytest.approx([50.0, 75.0, 25.0])  # FL-RR 25 % after FL (or 75 % before): 25 %
+    assert last[3:6] == pytest.approx([50.0, 75.0, 25.0])  # FL-RR 25 % after FL (or 75 % before): 25 %
 
 
 def test_gait_features_are_nan_until_measured_and_held_between_touchdowns():
     seq = contacts(25, (0, 12, 12, 0), duty=0.5, n_steps=100)
     f = run(seq)
-    assert np.isnan(f[0, 2:]).all()
+    assert np.isnan(f[0, 2:]).all()  # gait timing, foot clearance and stride length alike
     first_cycle = np.flatnonzero(~np.isnan(f[:, 2]))[0]
     # FL starts on the ground (not a touchdown), lands at step 25 and again at 50: the first cycle is known at 50.
     assert first_cycle == 50
@@ -99,7 +105,8 @@ def test_d_pref_six_features_and_unmeasured_feature():
 
 
 def test_normalise_clips_to_table_range_and_policy_features_skip_nan():
-    assert normalise(np.array([70.0, -20.0, 0.1, 50.0, 0.0, 100.0])) == pytest.approx([1, 0, 0, 0.5, 0, 1])
+    table = np.array([70.0, -20.0, 0.1, 50.0, 0.0, 100.0, 3.0, 110.0])
+    assert normalise(table) == pytest.approx([1, 0, 0, 0.5, 0, 1, 0.2, 1])
     steps = np.array([[40.0, 1.0, np.nan, np.nan, np.nan, np.nan], [50.0, 3.0, 0.4, 50.0, 50.0, 0.0]])
     assert policy_features(steps) == pytest.approx([45.0, 2.0, 0.4, 50.0, 50.0, 0.0])
 

@@ -11,7 +11,7 @@ import torch
 from trainer.annotators import SimulatedAnnotator
 from trainer.annotators.base import Query
 from trainer.features import d_pref, get_task
-from trainer.preference.commands import FEATURE_ACTION, SEED_COMMAND_RANGE, seed_commands
+from trainer.preference.commands import SEED_COMMAND_RANGE, feature_commands, seed_commands
 from trainer.preference.discriminator import Discriminator, DiscriminatorConfig
 from trainer.preference.features import task_inputs
 from trainer.preference.reward_model import PreferencePairs, PreferenceRewardConfig, PreferenceRewardModel
@@ -274,7 +274,7 @@ def test_sampler_never_repeats_a_pair():
 def test_seed_commands_cover_every_stratum_of_each_task_feature():
     task = get_task("normal")
     commands = seed_commands(task, 10, "stratified", lambda *_: 0)
-    dims = [FEATURE_ACTION[n] for n in task.feature_names]
+    dims = feature_commands(task)
     assert commands.shape == (10, N_GAIT_ACTIONS)
     others = np.delete(commands, dims, axis=1)
     assert np.all(others == 0.0)  # speed, turning and foot residuals stay at the controller's defaults

@@ -148,14 +148,8 @@ def test_evaluation_reports_benchmark_metrics(tiny_cfg):
     result = train_policy(cfg, FeatureTargetReward(task), seed=0)
     ev = evaluate_policy(result.policy, cfg, task, seed=1)
     assert 0.0 <= ev.constraint_satisfaction <= 1.0 and 0.0 <= ev.fall_rate <= 1.0
-    assert set(ev.features) == {
-        "body_height",
-        "body_incline",
-        "gait_cycle_fl",
-        "phase_fl_fr",
-        "phase_fl_rl",
-        "phase_fl_rr",
-    }
+    paper = {"body_height", "body_incline", "gait_cycle_fl", "phase_fl_fr", "phase_fl_rl", "phase_fl_rr"}
+    assert set(ev.features) == paper | {"foot_clearance", "stride_length"}
     assert 25.0 < ev.features["body_height"] < 65.0
     roll = generate_trajectories(result.policy, cfg, episodes=2, seed=3)
     assert roll.qpos.shape[:2] == (2, cfg.episode_length)

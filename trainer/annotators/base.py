@@ -43,7 +43,7 @@ class Query:
     policy_i: str
     episode_i: int
     features_x: np.ndarray
-    """(T, 6) per-step features of x's trajectory in table units."""
+    """(T, N_FEATURES) per-step features of x's trajectory in table units."""
     features_i: np.ndarray
 
 

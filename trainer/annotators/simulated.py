@@ -117,9 +117,13 @@ class OverconfidentAnnotator(SimulatedAnnotator):
 
     def _frame_errors(self, features: np.ndarray) -> np.ndarray:
         steps = [min(s, len(features) - 1) for s in self.frame_steps]
-        span = FEATURE_HIGH - FEATURE_LOW
-        misread = self.rng.normal(0.0, self.bias, 6) + self.rng.normal(0.0, self.noise, (len(steps), 6))
-        return d_pref(features[steps] + misread * span, self.task)
+        columns = self.task.indices  # the judge misreads only what it judges
+        span = (FEATURE_HIGH - FEATURE_LOW)[columns]
+        k = len(columns)
+        misread = self.rng.normal(0.0, self.bias, k) + self.rng.normal(0.0, self.noise, (len(steps), k))
+        seen = features[steps].copy()
+        seen[:, columns] += misread * span
+        return d_pref(seen, self.task)
 
     def label(self, query: Query) -> float:
         e_x, e_i = self._frame_errors(query.features_x), self._frame_errors(query.features_i)

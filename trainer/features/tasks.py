@@ -1,9 +1,7 @@
-"""The paper's Table feature_extractor as data: feature ranges, the target f*, and the four tasks.
+"""The feature table (the registered features in column order) and the tasks that judge some of them.
 
-Gait-cycle erratum. The table gives the gait-cycle range 0.2-0.4 s but the target f* = 0.5 s, outside it, so
-normalised to [0, 1] the target would be 1.5 and a clipped feature could never reach it. We keep the target
-(0.5 s is a natural ANYmal trot period) and widen the range to 0.2-0.8 s, which puts f* in the middle of its
-range like body height (45 in 25-65 cm), incline (0 in -10..10 deg) and the FL-FR/FL-RL phases (50 in 0-100 %).
+The table's columns come from ``trainer.features.registry``: the paper's six (``trainer.features.paper``), dapper's
+own (``trainer.features.extra``) and any plugin's. Tasks name features by name, so adding columns changes no task.
 """
 
 from __future__ import annotations
@@ -14,42 +12,28 @@ from pathlib import Path
 
 import numpy as np
 
+from trainer.features import extra, paper
+from trainer.features.registry import FeatureSpec, feature_table
 
-@dataclass(frozen=True)
-class FeatureSpec:
-    """One column of the feature table: name, unit, and the [min, max] used to normalise it to [0, 1]."""
-
-    name: str
-    unit: str
-    low: float
-    high: float
-    target: float
-    """The table's f* for this feature (tasks may override it)."""
-
-
-FEATURES: tuple[FeatureSpec, ...] = (
-    FeatureSpec("body_height", "cm", 25.0, 65.0, 45.0),
-    FeatureSpec("body_incline", "deg", -10.0, 10.0, 0.0),
-    FeatureSpec("gait_cycle_fl", "s", 0.2, 0.8, 0.5),
-    FeatureSpec("phase_fl_fr", "%", 0.0, 100.0, 50.0),
-    FeatureSpec("phase_fl_rl", "%", 0.0, 100.0, 50.0),
-    FeatureSpec("phase_fl_rr", "%", 0.0, 100.0, 0.0),
-)
+paper.register_features()
+extra.register_features()
+FEATURES: tuple[FeatureSpec, ...] = feature_table()[0]
 FEATURE_NAMES = tuple(f.name for f in FEATURES)
 FEATURE_INDEX = {f.name: i for i, f in enumerate(FEATURES)}
 FEATURE_LOW = np.array([f.low for f in FEATURES])
 FEATURE_HIGH = np.array([f.high for f in FEATURES])
+N_FEATURES = len(FEATURES)
 
 
 def named(values: np.ndarray) -> dict[str, float | None]:
-    """Six feature values (table units) as {name: value}, rounded for the logs; NaN (unmeasured) as None."""
+    """One value per feature (table units) as {name: value}, rounded for the logs; NaN (unmeasured) as None."""
     return {n: (None if np.isnan(v) else round(float(v), 4)) for n, v in zip(FEATURE_NAMES, values, strict=True)}
 
 
 def normalise(features: np.ndarray, columns: np.ndarray | None = None) -> np.ndarray:
     """Table units to [0, 1] by the table's min/max (clipped); NaN stays NaN.
 
-    ``features`` holds all six columns, or only ``columns`` (indices into the table) when those are given.
+    ``features`` holds every column of the table, or only ``columns`` (indices into the table) when those are given.
     """
     low, high = (FEATURE_LOW, FEATURE_HIGH) if columns is None else (FEATURE_LOW[columns], FEATURE_HIGH[columns])
     return np.clip((features - low) / (high - low), 0.0, 1.0)

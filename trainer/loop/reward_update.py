@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from trainer.features.tasks import Task
+from trainer.features.tasks import N_FEATURES, Task
 from trainer.loop.learners import SeedFn
 from trainer.loop.methods import Method
 from trainer.preference.archive import PolicyArchive
@@ -40,7 +40,7 @@ class RewardUpdate:
     def labelled_pairs(self, queries: list[dict], upto: int) -> PreferencePairs:
         rows = [q for q in queries if q["iteration"] <= upto]
         if not rows:
-            empty = np.zeros((0, self.episode_length, 6))
+            empty = np.zeros((0, self.episode_length, N_FEATURES))
             return PreferencePairs(empty, empty, np.zeros(0))
         fx = np.stack([self.archive.features(q["policy_x"])[q["episode_x"]] for q in rows])
         fi = np.stack([self.archive.features(q["policy_i"])[q["episode_i"]] for q in rows])

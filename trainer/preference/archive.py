@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from trainer.features.tasks import FEATURE_NAMES, N_FEATURES
 from trainer.rl.evaluate import Rollout
 from trainer.rl.policy import Policy
 
@@ -92,17 +93,21 @@ class PolicyArchive:
         if policy_id not in self._banks:
             with np.load(self.root / f"{policy_id}.npz") as data:
                 self._banks[policy_id] = {k: data[k] for k in data.files}
-            # Queries, R_H and D read single episodes of it over and over; convert once.
-            self._banks[policy_id]["features64"] = self._banks[policy_id]["features"].astype(np.float64)
+            # Queries, R_H and D read single episodes of it over and over; convert once. A bank recorded before
+            # later columns joined the feature table (dapper's own, a plugin's) reads them as unmeasured.
+            recorded = self._banks[policy_id]["features"].astype(np.float64)
+            missing = np.full((*recorded.shape[:-1], N_FEATURES - recorded.shape[-1]), np.nan)
+            self._banks[policy_id]["features64"] = np.concatenate([recorded, missing], axis=-1)
         return self._banks[policy_id]
 
     def features(self, policy_id: str) -> np.ndarray:
-        """(episodes, T, 6) per-step features of the entry's bank; float64 with NaN where unmeasured."""
+        """(episodes, T, N_FEATURES) per-step features of the entry's bank; float64 with NaN where unmeasured."""
         return self.bank(policy_id)["features64"]
 
     def policy(self, policy_id: str) -> Policy:
         return Policy.load(self.root / f"{policy_id}.pt")
 
     def policy_features(self) -> np.ndarray:
-        """f(pi) of every entry, (M, 6), in index order."""
-        return np.array([list(e.features.values()) for e in self.entries.values()], dtype=np.float64)
+        """f(pi) of every entry, (M, N_FEATURES), in index order."""
+        rows = [[e.features.get(n) for n in FEATURE_NAMES] for e in self.entries.values()]
+        return np.array(rows, dtype=np.float64)  # None (unmeasured, or recorded before the column existed): NaN

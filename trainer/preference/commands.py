@@ -10,28 +10,30 @@ from collections.abc import Callable
 
 import numpy as np
 
-from trainer.features.tasks import FEATURE_NAMES, Task
-from trainer.sim.gait import N_GAIT_ACTIONS
+from trainer.features.tasks import FEATURES, Task
+from trainer.sim.gait import COMMAND_NAMES, N_GAIT_ACTIONS
 
-FEATURE_ACTION = {n: k for k, n in enumerate(FEATURE_NAMES)}
-"""Gait action dimension that commands each feature (height, incline, cycle, then the three phase offsets)."""
-PHASE_ACTIONS = FEATURE_ACTION["phase_fl_fr"]
-"""Gait action dimensions from here on command the phase offsets."""
+FEATURE_ACTIONS = {f.name: [COMMAND_NAMES.index(c) for c in f.commands] for f in FEATURES}
+"""Gait action dimensions that command each feature (its spec's ``commands``)."""
+PHASE_ACTIONS = COMMAND_NAMES.index("offset_fr")
+"""Gait action dimensions from here to the speed commands command the phase offsets."""
+SPEED_ACTIONS = COMMAND_NAMES.index("vx")
 SEED_DESIGNS = ("stratified", "uniform", "corners")
 SEED_COMMAND_RANGE = 0.8
 """Seed policies' commands are uniform in +-0.8 of the action range: the extremes trip the controller."""
 
 
 def feature_commands(task: Task) -> list[int]:
-    """The gait action dimensions that command the task's features (what the command search moves)."""
-    return [FEATURE_ACTION[name] for name in task.feature_names]
+    """The gait action dimensions that command the task's features (what the command search moves), in order."""
+    return sorted({d for name in task.feature_names for d in FEATURE_ACTIONS[name]})
 
 
 def random_command(task: Task, rng: np.random.Generator, spread: float) -> np.ndarray:
     """A gait action that is 0 except on the dimensions commanding the task's features, drawn uniformly in
     +-``spread`` there."""
     action = np.zeros(N_GAIT_ACTIONS)
-    action[feature_commands(task)] = rng.uniform(-spread, spread, len(task.feature_names))
+    dims = feature_commands(task)
+    action[dims] = rng.uniform(-spread, spread, len(dims))
     return action
 
 
@@ -61,7 +63,7 @@ def seed_commands(task: Task, n: int, design: str, seed_of: Callable[..., int]) 
     if design == "corners":
         # A phase offset's two signs lead and lag its partner's touchdown by the same share of a cycle, equally
         # far from the table's target on the circle: one sign each, so that corners differ where it matters.
-        sided = [d for d in dims if d < PHASE_ACTIONS]
+        sided = [d for d in dims if not PHASE_ACTIONS <= d < SPEED_ACTIONS]
         k = len(sided)
         signs = np.ones((2**k, len(dims)))
         signs[:, [dims.index(d) for d in sided]] = 2.0 * ((np.arange(2**k)[:, None] >> np.arange(k)) & 1) - 1.0

@@ -87,7 +87,7 @@ class Discriminator:
         """False until fitted on labels of both kinds; an untrained D says nothing and R_D must not use it."""
 
     def embed(self, features: np.ndarray) -> torch.Tensor:
-        """h of whole trajectories (..., T, 6) -> (..., embedding_dim)."""
+        """h of whole trajectories (..., T, N_FEATURES) -> (..., embedding_dim)."""
         inputs, valid = task_inputs(features, self.task)
         with torch.no_grad():
             return self.net.embedding(inputs, valid)
@@ -99,11 +99,11 @@ class Discriminator:
         return torch.sigmoid(logits).mean(0).numpy().astype(np.float64)
 
     def prob(self, features_a: np.ndarray, features_b: np.ndarray) -> np.ndarray:
-        """D(G(a), G(b)) for trajectories (..., T, 6) on both sides."""
+        """D(G(a), G(b)) for trajectories (..., T, N_FEATURES) on both sides."""
         return self.prob_from_embeddings(self.embed(features_a), self.embed(features_b))
 
     def fit(self, features_x: np.ndarray, features_i: np.ndarray, y: np.ndarray) -> dict:
-        """Fit on labelled pairs (P, T, 6) x 2 with labels y in {0, 0.5, 1}; returns training statistics."""
+        """Fit on labelled pairs (P, T, N_FEATURES) x 2 with labels y in {0, 0.5, 1}; returns training statistics."""
         c = self.cfg
         target = torch.as_tensor(y != 0.5, dtype=torch.float32)
         stats = {

@@ -9,7 +9,7 @@ from trainer.features.tasks import Task, normalise
 
 
 def task_inputs(features: np.ndarray, task: Task) -> tuple[torch.Tensor, torch.Tensor]:
-    """(..., T, 6) features in table units -> ((..., T, k) normalised task features, (..., T) validity mask).
+    """(..., T, N_FEATURES) features in table units -> ((..., T, k) normalised task features, (..., T) validity mask).
 
     A step whose task features are not all measured yet (gait features before the first touchdowns, steps after
     an episode ended) is masked out and its inputs are set to 0.5 so that no NaN reaches a network.

@@ -59,7 +59,7 @@ def mlp(inputs: int, hidden: tuple[int, ...], outputs: int) -> nn.Sequential:
 
 @dataclass
 class PreferencePairs:
-    """Labelled trajectory pairs: features (P, T, 6) of the x and i sides and y = P(x preferred over i)."""
+    """Labelled trajectory pairs: features (P, T, N_FEATURES) of the x and i sides and y = P(x preferred over i)."""
 
     features_x: np.ndarray
     features_i: np.ndarray
@@ -89,13 +89,13 @@ class PreferenceRewardModel:
         self.mean, self.std = float(values.mean()), max(float(values.std()), 1e-6)
 
     def returns(self, features: np.ndarray) -> np.ndarray:
-        """Standardised return (mean standardised step reward) of trajectories (..., T, 6)."""
+        """Standardised return (mean standardised step reward) of trajectories (..., T, N_FEATURES)."""
         inputs, valid = task_inputs(features, self.task)
         with torch.no_grad():
             return ((masked_mean(self._raw(inputs), valid) - self.mean) / self.std).numpy()
 
     def step_reward(self, features: np.ndarray) -> np.ndarray:
-        """Standardised per-step reward of (N, 6) features; 0 (the box average) where a feature is unmeasured."""
+        """Standardised per-step reward of (N, N_FEATURES) features; 0 (the box average) where one is unmeasured."""
         inputs, valid = task_inputs(features, self.task)
         with torch.no_grad():
             r = (self._raw(inputs) - self.mean) / self.std

@@ -43,8 +43,9 @@ class DiscriminabilityReward:
     def __init__(
         self, discriminator: Discriminator, archive_features: np.ndarray, mc_samples: int = 2, every: int = 1
     ) -> None:
-        """``archive_features``: one trajectory (T, 6) per archived policy, stacked (M, T, 6). ``mc_samples`` is
-        smaller than for query sampling: R_D is evaluated every step, and a return sums over many masks anyway.
+        """``archive_features``: one trajectory (T, N_FEATURES) per archived policy, stacked (M, T, N_FEATURES).
+        ``mc_samples`` is smaller than for query sampling: R_D is evaluated every step, and a return sums over many
+        masks anyway.
 
         ``every``: D is scored against the archive on every ``every``-th step of an episode only, paying
         ``every`` times its value there and 0 between, so a return keeps its size; the partial trajectory's
@@ -82,7 +83,7 @@ class DistanceReward:
     *maximisation*; a minus would pull every new policy onto the archive, so we follow the name."""
 
     def __init__(self, task: Task, archive_policy_features: np.ndarray) -> None:
-        """``archive_policy_features``: f(pi_x) (M, 6) in table units."""
+        """``archive_policy_features``: f(pi_x) (M, N_FEATURES) in table units."""
         self.task = task
         inputs, _ = task_inputs(archive_policy_features[:, None], task)
         self.archive = inputs[:, 0]  # (M, k), normalised

@@ -7,7 +7,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from trainer.features.extractor import d_pref, policy_features
-from trainer.features.tasks import FEATURE_NAMES, Task
+from trainer.features.tasks import FEATURE_NAMES, N_FEATURES, Task
 from trainer.rl.config import TrainingConfig
 from trainer.rl.constraints import CONSTRAINT_NAMES, step_costs
 from trainer.rl.policy import Policy
@@ -19,7 +19,7 @@ class Rollout:
     """Per-step records of E episodes of one policy, each cut at its end (fall or time-out)."""
 
     features: np.ndarray
-    """(E, T, 6) per-step features in table units; NaN after an episode ended or before a measurement."""
+    """(E, T, N_FEATURES) per-step features in table units; NaN after an episode ended or before a measurement."""
     qpos: np.ndarray
     """(E, T, nq) generalised positions after each step, for rendering and replay."""
     velocity_x: np.ndarray
@@ -33,7 +33,7 @@ class Rollout:
 
     @property
     def episode_features(self) -> np.ndarray:
-        """f(pi) of each episode, (E, 6)."""
+        """f(pi) of each episode, (E, N_FEATURES)."""
         return policy_features(self.features)
 
     def within_budgets(self, cost_limit: float) -> np.ndarray:
@@ -66,7 +66,7 @@ def generate_trajectories(
         episodes, cfg.action_space, length, seed=seed, nthread=cfg.nthread, gait_overrides=gait_overrides
     ) as env:
         obs = env.reset()
-        features = np.full((episodes, length, 6), np.nan)
+        features = np.full((episodes, length, N_FEATURES), np.nan)
         qpos = np.zeros((episodes, length, env.model.nq))
         vx = np.full((episodes, length), np.nan)
         costs = np.zeros((episodes, 4))

@@ -13,7 +13,7 @@ from collections.abc import Callable
 import numpy as np
 
 from trainer.features.extractor import d_pref, measured_mean
-from trainer.features.tasks import Task
+from trainer.features.tasks import N_FEATURES, Task
 from trainer.rl.config import TARGET_REWARDS
 from trainer.sim.env import StepBatch
 
@@ -46,8 +46,8 @@ class EpisodeTargetReward:
 
     def __init__(self, task: Task) -> None:
         self.task = task
-        self._sum = np.zeros((0, 6))
-        self._count = np.zeros((0, 6))
+        self._sum = np.zeros((0, N_FEATURES))
+        self._count = np.zeros((0, N_FEATURES))
 
     def __call__(self, batch: StepBatch) -> np.ndarray:
         f = batch.features

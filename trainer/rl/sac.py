@@ -21,13 +21,14 @@ import numpy as np
 import torch
 from torch import nn
 
+from trainer.features.tasks import N_FEATURES
 from trainer.rl.config import TrainingConfig
 from trainer.rl.constraints import CONSTRAINTS, LagrangeMultipliers, step_costs
 from trainer.rl.policy import Policy
 from trainer.sim.env import QuadrupedEnv
 
 StepRewardFn = Callable[[np.ndarray], np.ndarray]
-"""Per-step reward from per-step features (N, 6) in table units, e.g. ``PreferenceRewardModel.step_reward``."""
+"""Per-step reward from per-step features (N, N_FEATURES) in table units, e.g. ``PreferenceRewardModel.step_reward``."""
 
 
 @dataclass(frozen=True)
@@ -124,7 +125,7 @@ class ReplayBuffer:
         self.obs = np.zeros((capacity, num_obs), np.float32)
         self.next_obs = np.zeros((capacity, num_obs), np.float32)
         self.action = np.zeros((capacity, num_actions), np.float32)
-        self.features = np.zeros((capacity, 6), np.float32)
+        self.features = np.zeros((capacity, N_FEATURES), np.float32)
         self.costs = np.zeros((capacity, len(CONSTRAINTS)), np.float32)
         self.fell = np.zeros(capacity, bool)
         self.size = 0

@@ -7,6 +7,7 @@ import torch
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
+from trainer.features.tasks import N_FEATURES
 from trainer.rl.config import TrainingConfig
 from trainer.rl.constraints import CONSTRAINTS, LagrangeMultipliers, step_costs
 from trainer.rl.rewards import RewardFn
@@ -31,7 +32,7 @@ class ConstrainedVecEnv(VecEnv):
         self.multipliers = LagrangeMultipliers(
             len(CONSTRAINTS), cfg.cost_limit, cfg.lambda_lr, cfg.lambda_init, cfg.lambda_max
         )
-        self._obs = self._pack(env.reset(), env.privileged(np.full((env.num_envs, 6), np.nan)))
+        self._obs = self._pack(env.reset(), env.privileged(np.full((env.num_envs, N_FEATURES), np.nan)))
         env.stagger_episodes()
         self._cost_sum = np.zeros(len(CONSTRAINTS))
         self._steps = 0

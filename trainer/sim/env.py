@@ -25,7 +25,17 @@ import numpy as np
 from trainer.features.extractor import FeatureExtractor
 from trainer.features.tasks import normalise
 from trainer.sim.gait import GAIT_EXPLORATION, N_GAIT_ACTIONS, GaitController, GaitControllerConfig
-from trainer.sim.kinematics import facing_forward, quat_to_mat, rot_z, rotate_back, stand_pose, yaw_pitch_roll
+from trainer.sim.kinematics import (
+    GEOMETRY,
+    facing_forward,
+    leg_fk,
+    quat_to_mat,
+    rot_z,
+    rotate,
+    rotate_back,
+    stand_pose,
+    yaw_pitch_roll,
+)
 from trainer.sim.physics import BatchedPhysics
 
 MODEL_PATH = Path(__file__).parent / "assets" / "quadruped.xml"
@@ -43,7 +53,7 @@ class StepBatch:
     privileged: np.ndarray
     """Critic-only observations (N, priv_dim): body height and normalised features with a validity mask."""
     features: np.ndarray
-    """Per-step features (N, 6) in table units; NaN where a gait feature has no measurement yet."""
+    """Per-step features (N, N_FEATURES) in table units; NaN where a gait feature has no measurement yet."""
     velocity: np.ndarray
     """Trunk velocity in the yaw-aligned frame (N, 2): forward x and lateral y [m/s]."""
     yaw_deg: np.ndarray
@@ -104,7 +114,7 @@ class QuadrupedEnv:
             **(gait_overrides or {}),
         )
         self.controller = GaitController(num_envs, gait_config)
-        self.extractor = FeatureExtractor(num_envs, self.dt)
+        self.extractor = FeatureExtractor(num_envs, self.dt, GEOMETRY.foot_radius)
         self.num_actions = N_GAIT_ACTIONS if action_space == "gait" else self.model.nu
         self.exploration = GAIT_EXPLORATION if action_space == "gait" else np.ones(self.num_actions)
         """Relative initial exploration noise of each action dimension (the largest is 1)."""
@@ -209,7 +219,11 @@ class QuadrupedEnv:
         foot_contact = self.substep_contacts.any(axis=1)
         body_touch = touch[:, 4:] > 1.0
         step_time = self.episode_step * self.dt
-        features = self.extractor.update(step_time, foot_contact, height, np.degrees(-pitch))
+        feet = np.where(finite[:, None], qpos[:, 7:19], 0.0).reshape(-1, 4, 3)
+        foot_pos = np.where(finite[:, None], qpos[:, 0:3], 0.0)[:, None, :] + rotate(rot, GEOMETRY.haa + leg_fk(feet))
+        features = self.extractor.update(
+            step_time, foot_contact, height, np.degrees(-pitch), foot_pos, v_head[:, :2]
+        )
 
         fell = ~finite | body_touch[:, 0] | (height < 0.12) | (rot[:, 2, 2] < 0.5)
         time_out = ~fell & (self.episode_step >= self.episode_length)

@@ -112,8 +112,11 @@ class GaitControllerConfig:
     within the velocity budgets."""
 
 
-N_COMMANDS = 10
-"""height, incline, cycle, 3 phase offsets, vx, vy, yaw rate, swing height: the gait commands."""
+COMMAND_NAMES = (
+    "height", "incline", "cycle", "offset_fr", "offset_rl", "offset_rr", "vx", "vy", "yaw_rate", "swing_height"
+)
+"""The gait commands, the first actions of the gait action space in this order."""
+N_COMMANDS = len(COMMAND_NAMES)
 N_GAIT_ACTIONS = N_COMMANDS + 12
 """The gait commands, then 4 x (x, y, z) foot residuals."""
 GAIT_EXPLORATION = np.array([1.0, 1.0, 0.7, 0.3, 0.3, 0.3, 0.7, 0.7, 0.7, 0.5] + [0.3] * 12)
