@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from trainer.features.tasks import FEATURES, get_task
+from trainer.features.tasks import FEATURES, get_task, task_or_file
 from trainer.rl.config import TrainingConfig, get_preset
 from trainer.rl.evaluate import evaluate_policy
 from trainer.rl.policy import Policy
@@ -66,7 +66,7 @@ def bench_train(
 ) -> dict:
     """One policy from scratch on a stand-in reward (``reward``: "episode" or "step"; default the learner's
     perfect reward, ``perfect_reward_kind``), evaluated on fresh episodes."""
-    task = get_task(task_name)
+    task = task_or_file(task_name)
     cfg = get_preset(preset, num_iterations=iterations)
     reward = reward or perfect_reward_kind(cfg.learner)
     raw_rate, physics_rate = raw_rollout_rate(cfg)
@@ -138,7 +138,7 @@ def precision_run(
 ) -> dict:
     """One `bench train` run reduced to what the precision table needs, with each feature's error to f*."""
     out = bench_train(preset, task_name, seed, iterations=iterations, reward=reward)
-    task = get_task(task_name)
+    task = task_or_file(task_name)
     out["feature_errors"] = {n: round(abs(out["features"][n] - task.targets[n]), 4) for n in task.feature_names}
     out["learner"] = get_preset(preset).learner
     return {k: out[k] for k in RUN_FIELDS}

@@ -7,10 +7,12 @@ import json
 import sys
 from pathlib import Path
 
+from trainer.campaign.cli import add_campaign_parser, run_campaign_command
 from trainer.features.tasks import TASKS, load_task_file
 from trainer.loop.config import OPTIONS, ExperimentConfig
 from trainer.loop.options import ADVANCED, BASIC, RUN, parse_targets
 from trainer.rl.config import PRESETS, TARGET_REWARDS
+from trainer.study.cli import add_study_parser, run_study_command
 
 GROUP_TITLES = {
     BASIC: "experiment",
@@ -69,7 +71,7 @@ def build_parser() -> tuple[argparse.ArgumentParser, argparse._SubParsersAction]
     bench_sub = bench.add_subparsers(dest="bench", required=True)
     train = bench_sub.add_parser("train", help="train one policy from scratch on the stand-in reward -d_pref")
     train.add_argument("--preset", default="fast", choices=list(PRESETS))
-    train.add_argument("--task", default="posture", choices=list(TASKS))
+    train.add_argument("--task", default="posture", help=f"one of {', '.join(TASKS)}, or a task file (.toml)")
     train.add_argument("--seed", type=int, default=0)
     train.add_argument("--iterations", type=int, default=None, help="override the preset's iterations per policy")
     train.add_argument("--video", type=Path, default=None, help="also render an evaluation episode to this .webm")
@@ -116,6 +118,8 @@ def build_parser() -> tuple[argparse.ArgumentParser, argparse._SubParsersAction]
         action="store_true",
         help="print how far the ONNX file's actions are from the policy's on recorded observations (needs onnxruntime)",
     )
+    add_campaign_parser(sub)
+    add_study_parser(sub)
     return parser, sub
 
 
@@ -233,6 +237,10 @@ def run_command(args: argparse.Namespace) -> None:
         view(args.experiment, args.policy, args.episode, args.host, args.port)
     elif args.command == "export":
         _export(args)
+    elif args.command == "campaign":
+        run_campaign_command(args)
+    elif args.command == "study":
+        run_study_command(args)
 
 
 def guarded(action, args: argparse.Namespace) -> int:

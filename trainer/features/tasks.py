@@ -116,6 +116,11 @@ def load_task_file(path: Path) -> Task:
         raise ValueError(f"{path}: {err}") from None
 
 
+def task_or_file(name: str) -> Task:
+    """One of the paper's tasks by name, or a task file (a path ending in .toml)."""
+    return load_task_file(Path(name)) if name.endswith(".toml") else get_task(name)
+
+
 def get_task(name: str) -> Task:
     """The task called ``name``; an unknown name raises a ValueError that lists the choices."""
     key = name.strip().lower().replace("-", "_").replace(" ", "_")
