@@ -177,3 +177,14 @@ def test_the_report_comes_from_logs_alone_without_the_training_stack(tmp_path):
     assert "- posture/baseline_medium_s3: no finished iteration" in table
     assert "skipped posture/baseline_medium_s2: no finished iteration" in listing
     assert any("ex1/reward_landscape.png: " in line and "trajectory banks" in line for line in listing)
+
+
+def test_the_code_version_ignores_docstrings_comments_and_layout_but_not_code(tmp_path):
+    from trainer.campaign.version import _executed
+
+    original, reworded, changed = (tmp_path / f"{n}.py" for n in ("a", "b", "c"))
+    original.write_text('"""Doc."""\nX = 1\n"""What X is."""\n\n\ndef f():\n    """f."""\n    return X  # why\n')
+    reworded.write_text('"""Other words."""\n\nX = 1  # a comment\ndef f():\n    return X\n')
+    changed.write_text('"""Doc."""\nX = 2\n\n\ndef f():\n    return X\n')
+    assert _executed(original) == _executed(reworded)
+    assert _executed(original) != _executed(changed)
