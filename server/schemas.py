@@ -113,9 +113,12 @@ class AnnotationState(ProgressOut):
     human: bool
     scripted_text: str | None
     available: int
-    """Queries free to take now."""
+    """Queries free to take now (for the annotator the request names: not those they answered)."""
     answered_total: int
+    """Everyone's labels so far."""
     max_queries: int
+    max_labels: int
+    """The labels the experiment asks for: ``max_queries`` times ``labels_per_query``."""
     instructions: str = ""
     """The researcher's instructions to the annotators, plain text: the page shows them as text, never as HTML."""
 
@@ -151,6 +154,10 @@ class AnnotatorOut(BaseModel):
     skips: int
     agreement: float | None
     """Share of their labels that match the others' majority on the queries others answered too."""
+    checks: int
+    """Check queries they answered (queries whose answer is known: ``check_share``)."""
+    check_accuracy: float | None
+    """Share of those answered on the known side ("can't decide" counts as wrong); None without any."""
     first_label_at: datetime
     last_label_at: datetime
 
@@ -216,6 +223,8 @@ class QueryOut(BaseModel):
     annotator: str | None = None
     """Who answered (several: comma-separated, in the order they answered)."""
     labels: int = 0
+    known_y: float | None = None
+    """A check query's known answer (the side with the smaller d_pref); None for the loop's own queries."""
     clip_x_url: str | None = None
     clip_i_url: str | None = None
 
@@ -240,12 +249,17 @@ class LabelRecord(BaseModel):
     choice: str
     annotator: str
     shown_at: datetime | None
-    """When the clips were last handed to the annotator (UTC)."""
+    """When the clips were handed to the annotator for this answer (UTC): their own lease's start."""
     answered_at: datetime
     response_ms: int | None
+    known_y: float | None = None
+    """The known answer when the query was a check query (``check_share``): the loop never trains on those."""
 
 
 class NextQuery(BaseModel):
+    """A query leased to the annotator who asked. Check queries are served as these too: nothing here, nor in
+    the clips' names, tells them from the others."""
+
     query_id: int
     batch: str
     """An opaque name of the query's batch: the same for the queries of one iteration, and nothing more."""
@@ -253,10 +267,17 @@ class NextQuery(BaseModel):
     right_url: str | None
     reference_url: str | None
     batch_answered: int
+    """This annotator's labels in the batch."""
     batch_total: int
+    """Those plus the batch's queries left for them (not answered by them, not finished by others, or still being
+    rendered): with several labels per query a person answers each query once."""
     answered_total: int
+    """Everyone's labels so far."""
     max_queries: int
+    max_labels: int
+    """The labels the experiment asks for: ``max_queries`` times ``labels_per_query``."""
     lease_expires_at: datetime
+    """When this annotator's lease ends unless they ask again or answer."""
 
 
 class AnnotatorIn(BaseModel):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from trainer.annotators.base import Query
+from trainer.features.tasks import FEATURES
 from trainer.store.annotator import DatabaseAnnotator
 
 TOKEN = "test-token"
@@ -21,8 +22,13 @@ def create(client, **body) -> dict:
     return r.json()
 
 
+def trot_features(steps: int = 16) -> np.ndarray:
+    """Per-step features (steps, N_FEATURES) of a trot at Posture's f*, every later column at its default target."""
+    return np.tile([45.0, 0.0, 0.4, 50.0, 50.0, 0.0, *(f.target for f in FEATURES[6:])], (steps, 1))
+
+
 def add_queries(client, experiment_id: int, n: int, iteration: int = 1) -> None:
-    f = np.tile([45.0, 0.0, 0.4, 50.0, 50.0, 0.0], (16, 1))
+    f = trot_features()
     other = "it-0001" if iteration else "seed-09"
     qs = [Query(k, iteration, f"seed-{k:02d}", 0, other, k, f, f) for k in range(n)]
     DatabaseAnnotator(client.app.state.db, experiment_id, seed=0).request(qs)

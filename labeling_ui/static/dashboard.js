@@ -198,6 +198,7 @@
         cell(row, a.median_response_ms === null ? "–" : `${(a.median_response_ms / 1000).toFixed(1)} s`);
         cell(row, a.skips);
         cell(row, a.agreement === null ? "–" : `${Math.round(100 * a.agreement)} %`);
+        cell(row, a.check_accuracy === null ? "–" : `${Math.round(100 * a.check_accuracy)} % of ${a.checks}`);
         cell(row, new Date(a.last_label_at).toLocaleString());
         return row;
       }),

@@ -163,8 +163,9 @@
       $("undo").hidden = true;
     }
     show("query-screen");
+    // Labels, not queries: with several labels per query, yours of what is yours to answer, and everyone's of all.
     $("batch-progress").textContent = `This batch: ${q.batch_answered} of ${q.batch_total} answered`;
-    $("total-progress").textContent = `All answers: ${q.answered_total} of ${q.max_queries}`;
+    $("total-progress").textContent = `All answers: ${q.answered_total} of ${q.max_labels}`;
     setAnswering(true);
     showClips(q);
     if (skipped.has(q.query_id)) toast("Only clips you skipped are left: here is one of them again.");
@@ -276,7 +277,7 @@
     $("wait-bar").setAttribute("aria-valuenow", String(Math.round(100 * (state.progress || 0))));
     $("wait-percent").textContent = dapper.percent(state.progress);
     $("eta").textContent = dapper.duration(state.eta_s);
-    $("status-total").textContent = `All answers: ${state.answered_total} of ${state.max_queries}`;
+    $("status-total").textContent = `All answers: ${state.answered_total} of ${state.max_labels}`;
   }
 
   async function waitFor() {

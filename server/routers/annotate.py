@@ -4,6 +4,8 @@ code when it has one; never the researcher's token."""
 from __future__ import annotations
 
 from datetime import datetime
+from functools import partial
+from typing import Annotated
 
 from fastapi import APIRouter, HTTPException, Query, Request, Response
 from fastapi.responses import StreamingResponse
@@ -24,14 +26,17 @@ from server.schemas import (
 )
 from trainer.store.labels import (
     free_to_lease,
+    get_annotator,
+    labels_needed,
     lease_next_query,
+    own_lease,
     release_lease,
     skip_query,
     submit_label,
     undo_label,
 )
 from trainer.store.media import MediaLayout
-from trainer.store.models import ClipRow, ExperimentRow, LabelRow, QueryRow, utcnow
+from trainer.store.models import AnnotatorRow, ClipRow, ExperimentRow, LabelRow, QueryRow, utcnow
 
 router = APIRouter(prefix="/api/v1", tags=["annotation"])
 
@@ -75,14 +80,38 @@ def reference_url(session, experiment_id: int) -> str | None:
     return media_url(clip.path) if clip else None
 
 
-def answered(session, experiment_id: int, iteration: int | None = None) -> int:
-    """Labels of the experiment (of one batch when ``iteration`` is given)."""
-    stmt = (
+def answered(session, experiment_id: int) -> int:
+    """Labels of the experiment, everyone's."""
+    return session.scalar(
         select(func.count(LabelRow.id))
         .join(QueryRow, QueryRow.id == LabelRow.query_id)
         .where(QueryRow.experiment_id == experiment_id)
     )
-    return session.scalar(stmt if iteration is None else stmt.where(QueryRow.iteration == iteration))
+
+
+def _answered_by(annotator_id: int):
+    """Whether this annotator has labelled the query (of the enclosing statement)."""
+    return select(LabelRow.id).where(LabelRow.query_id == QueryRow.id, LabelRow.annotator_id == annotator_id).exists()
+
+
+def max_labels(experiment: ExperimentRow) -> int:
+    """The labels the experiment asks for: ``max_queries`` queries of ``labels_per_query`` labels each."""
+    return experiment.max_queries * int(experiment.config.get("labels_per_query", 1))
+
+
+def batch_progress(session, experiment: ExperimentRow, annotator: AnnotatorRow, iteration: int) -> tuple[int, int]:
+    """(this annotator's labels in the batch, those plus what is left for them): with several labels per query a
+    person answers each query once, and not those that others have finished. Queries still being rendered count
+    as planned (the worker inserts a batch's queries as their clips are ready)."""
+    queries = select(func.count(QueryRow.id)).where(QueryRow.experiment_id == experiment.id)
+    batch = queries.where(QueryRow.iteration == iteration)
+    given = session.scalar(batch.where(_answered_by(annotator.id)))
+    open_to_them = session.scalar(batch.where(~_answered_by(annotator.id), QueryRow.status != "labelled"))
+    in_batch = session.scalar(batch)
+    earlier = session.scalar(queries.where(QueryRow.iteration < iteration))
+    size = "seed_queries" if iteration == 0 else "queries_per_iteration"  # iteration 0: between seeds
+    planned = min(experiment.config.get(size, in_batch), experiment.max_queries - earlier)
+    return given, given + open_to_them + max(0, planned - in_batch)
 
 
 @router.get(
@@ -103,12 +132,8 @@ def next_query(
         if experiment.status == "running":  # someone waits for the worker: the workers serve this one first
             experiment.annotator_waiting_at = utcnow()
         return Response(status_code=204)
-    queries = select(func.count(QueryRow.id)).where(QueryRow.experiment_id == experiment_id)
-    in_batch = session.scalar(queries.where(QueryRow.iteration == query.iteration))
-    # The worker inserts a batch's queries as their clips are rendered: count the batch as planned.
-    earlier = session.scalar(queries.where(QueryRow.iteration < query.iteration))
-    size = "seed_queries" if query.iteration == 0 else "queries_per_iteration"  # iteration 0: between seeds
-    planned = min(experiment.config.get(size, in_batch), experiment.max_queries - earlier)
+    person = get_annotator(session, annotator)
+    mine, theirs = batch_progress(session, experiment, person, query.iteration)
     x_url, i_url = _clip_url(session, query.clip_x_id), _clip_url(session, query.clip_i_id)
     return NextQuery(
         query_id=query.id,
@@ -116,11 +141,12 @@ def next_query(
         left_url=x_url if query.left_is_x else i_url,
         right_url=i_url if query.left_is_x else x_url,
         reference_url=reference_url(session, experiment_id),
-        batch_answered=answered(session, experiment_id, query.iteration),
-        batch_total=max(in_batch, planned),
+        batch_answered=mine,
+        batch_total=theirs,
         answered_total=answered(session, experiment_id),
         max_queries=experiment.max_queries,
-        lease_expires_at=query.lease_expires_at,
+        max_labels=max_labels(experiment),
+        lease_expires_at=own_lease(query, person).expires_at,
     )
 
 
@@ -182,11 +208,21 @@ def skip(query_id: QueryId, body: AnnotatorIn, session: SessionDep) -> SkipOut:
     return SkipOut(query_id=query_id, skipped=skip_query(session, query_id, body.annotator))
 
 
-def annotation_state(session, experiment: ExperimentRow, now: datetime | None = None) -> dict:
+def annotation_state(
+    session, experiment: ExperimentRow, annotator: str | None = None, now: datetime | None = None
+) -> dict:
     """What an annotator's page shows around the clips: the trainer's phase and ETA while nothing is waiting,
-    why nothing can be answered, and how many queries are free to take."""
+    why nothing can be answered, and how many queries are free to take (for ``annotator``, when named: not those
+    they answered, which others may still need)."""
     now = now or utcnow()
-    free = select(func.count(QueryRow.id)).where(QueryRow.experiment_id == experiment.id, free_to_lease(now))
+    free = select(func.count(QueryRow.id)).where(
+        QueryRow.experiment_id == experiment.id, free_to_lease(labels_needed(session, experiment.id), now)
+    )
+    person = (
+        session.scalar(select(AnnotatorRow.id).where(AnnotatorRow.name == annotator.strip())) if annotator else None
+    )
+    if person is not None:
+        free = free.where(~_answered_by(person))
     return {
         **progress_payload(experiment),
         "name": experiment.name,
@@ -197,14 +233,22 @@ def annotation_state(session, experiment: ExperimentRow, now: datetime | None = 
         "available": session.scalar(free),
         "answered_total": answered(session, experiment.id),
         "max_queries": experiment.max_queries,
+        "max_labels": max_labels(experiment),
         "instructions": experiment.instructions or "",
     }
 
 
+AnnotatorName = Annotated[
+    str | None, Query(max_length=100, description="the annotator whose page asks: what is free counts for them")
+]
+
+
 @router.get("/experiments/{experiment_id}/annotation", response_model=AnnotationState)
-def annotation(experiment_id: ExperimentId, session: SessionDep, code: str | None = None) -> dict:
+def annotation(
+    experiment_id: ExperimentId, session: SessionDep, code: str | None = None, annotator: AnnotatorName = None
+) -> dict:
     """The state an annotator's page needs; answers in every experiment status, unlike queries/next."""
-    return annotation_state(session, visible_experiment(session, experiment_id, code))
+    return annotation_state(session, visible_experiment(session, experiment_id, code), annotator)
 
 
 @router.get(
@@ -213,9 +257,13 @@ def annotation(experiment_id: ExperimentId, session: SessionDep, code: str | Non
     responses=EVENT_STREAM,
 )
 def annotation_events(
-    experiment_id: ExperimentId, request: Request, db: DatabaseDep, code: str | None = None
+    experiment_id: ExperimentId,
+    request: Request,
+    db: DatabaseDep,
+    code: str | None = None,
+    annotator: AnnotatorName = None,
 ) -> StreamingResponse:
     """Server-sent events of the annotation state whenever it changes: the waiting screen's live feed."""
     with db.session() as s:
         visible_experiment(s, experiment_id, code)
-    return event_stream(request, db, experiment_id, annotation_state)
+    return event_stream(request, db, experiment_id, partial(annotation_state, annotator=annotator))

@@ -12,6 +12,7 @@ from fastapi import APIRouter, HTTPException, Query, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse, StreamingResponse
 from sqlalchemy import case, func, select
+from sqlalchemy.orm import selectinload
 from starlette.background import BackgroundTask
 
 from server.deps import DatabaseDep, ExperimentId, PolicyId, Researcher, SessionDep, SettingsDep, get_experiment
@@ -30,6 +31,7 @@ from server.schemas import (
 )
 from trainer.annotators import aggregate
 from trainer.store.figures import annotator_figures
+from trainer.store.labels import query_status, with_status
 from trainer.store.media import MediaLayout
 from trainer.store.models import (
     QUERY_STATUSES,
@@ -196,7 +198,7 @@ def query_out(
     return QueryOut(
         id=q.id,
         iteration=q.iteration,
-        status=q.status,
+        status=query_status(q),
         policy_x=keys[q.policy_x_id],
         policy_i=keys[q.policy_i_id],
         episode_x=q.episode_x,
@@ -208,6 +210,7 @@ def query_out(
         choice=choices.pop() if len(choices) == 1 else None,
         annotator=", ".join(names[label.annotator_id] for label in q.labels) or None,
         labels=len(q.labels),
+        known_y=q.known_y,
         clip_x_url=media_url(clips[q.clip_x_id]) if q.clip_x_id in clips else None,
         clip_i_url=media_url(clips[q.clip_i_id]) if q.clip_i_id in clips else None,
     )
@@ -219,9 +222,14 @@ def _queries(session, experiment_id: int, status: str | None) -> Iterator[QueryO
     )
     names = dict(session.execute(select(AnnotatorRow.id, AnnotatorRow.name)).all())
     clips = dict(session.execute(select(ClipRow.id, ClipRow.path).where(ClipRow.experiment_id == experiment_id)).all())
-    stmt = select(QueryRow).where(QueryRow.experiment_id == experiment_id).order_by(QueryRow.id)
+    stmt = (
+        select(QueryRow)
+        .where(QueryRow.experiment_id == experiment_id)
+        .options(selectinload(QueryRow.labels), selectinload(QueryRow.leases))
+        .order_by(QueryRow.id)
+    )
     if status is not None:
-        stmt = stmt.where(QueryRow.status == status)
+        stmt = stmt.where(with_status(status))
     aggregation = session.get(ExperimentRow, experiment_id).config.get("aggregation", "majority")
     for q in session.scalars(stmt):
         yield query_out(q, keys, names, clips, aggregation)
@@ -229,8 +237,9 @@ def _queries(session, experiment_id: int, status: str | None) -> Iterator[QueryO
 
 @router.get("/{experiment_id}/annotators", response_model=AnnotatorsOut)
 def list_annotators(experiment_id: ExperimentId, session: SessionDep) -> AnnotatorsOut:
-    """Each annotator's answers, "can't decide" share, median response time, skips and agreement with the
-    others, the most answers first; Krippendorff's alpha over the queries with several labels."""
+    """Each annotator's answers, "can't decide" share, median response time, skips, agreement with the others
+    and accuracy on the check queries, the most answers first; Krippendorff's alpha over the queries with several
+    labels."""
     get_experiment(session, experiment_id)
     return AnnotatorsOut.model_validate(annotator_figures(session, experiment_id))
 

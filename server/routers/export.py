@@ -46,17 +46,18 @@ def label_records(session, experiment_id: int) -> Iterator[LabelRecord]:
             y=label.y,
             choice=label.choice,
             annotator=names[label.annotator_id],
-            shown_at=shown_at(q, label),
+            shown_at=shown_at(label),
             answered_at=label.created_at,
             response_ms=label.response_ms,
+            known_y=q.known_y,
         )
 
 
-def shown_at(query: QueryRow, label: LabelRow) -> datetime | None:
-    """When this label's annotator was shown the clips: the response time counts from that lease. The query's own
-    lease fields belong to whoever held it last, another person where a query takes several labels."""
+def shown_at(label: LabelRow) -> datetime | None:
+    """When this label's annotator was shown the clips: their own lease's start, which the response time counts
+    from (the lease itself ends with the answer). None for a label stored without a response time."""
     if label.response_ms is None:
-        return query.leased_at
+        return None
     return label.created_at - timedelta(milliseconds=label.response_ms)
 
 

@@ -77,6 +77,7 @@ SETTINGS = {
     "queries_per_iteration": 5,
     "labels_per_query": 3,
     "aggregation": "mean",
+    "check_share": 0.2,
     "alpha": 2.0,
     "beta": 0.4,
     "seed_policies": 6,

@@ -13,8 +13,16 @@ import pytest
 from rest_api import AUTH, BEYOND_64_BITS, add_queries, create
 
 from trainer.annotators.base import Query
+from trainer.features.tasks import FEATURE_NAMES
 from trainer.store.annotator import DatabaseAnnotator
 from trainer.store.media import MediaLayout
+
+
+def step_features(body_height: float = 45.0) -> np.ndarray:
+    """16 steps of per-step features with the trunk at ``body_height``, whatever the feature table's width."""
+    f = np.zeros((16, len(FEATURE_NAMES)))
+    f[:, FEATURE_NAMES.index("body_height")] = body_height
+    return f
 
 
 def test_the_batch_between_seeds_counts_the_seed_queries(client):
@@ -114,7 +122,7 @@ def test_an_annotator_cannot_tell_the_sides_apart_from_what_it_can_reach(client,
         path.write_bytes(b"webm")
         return files.relative(path)
 
-    f = np.tile([45.0, 0.0, 0.4, 50.0, 50.0, 0.0], (16, 1))
+    f = step_features()
     queries = [Query(k, 1, f"seed-{k:02d}", 2, "it-0001", k, f, f + 1) for k in range(4)]
     DatabaseAnnotator(client.app.state.db, e["id"], seed=0, media=files, render=render).request(queries)
     client.post(f"/api/v1/experiments/{e['id']}/start", headers=AUTH)
@@ -182,7 +190,7 @@ def test_a_closed_tab_releases_its_lease(client):
 
 def test_a_skip_hands_the_query_back_unanswered_and_others_come_first_for_the_skipper(client):
     e = create(client, queries_per_iteration=3)
-    f = np.tile([45.0, 0.0, 0.4, 50.0, 50.0, 0.0], (16, 1))
+    f = step_features()
     loop = DatabaseAnnotator(client.app.state.db, e["id"], seed=0, undo_grace_s=0)  # what the worker reads
     loop.request([Query(k, 1, f"seed-{k:02d}", 0, "it-0001", k, f, f) for k in range(3)])
     client.post(f"/api/v1/experiments/{e['id']}/start", headers=AUTH)
@@ -210,7 +218,8 @@ def test_a_skip_hands_the_query_back_unanswered_and_others_come_first_for_the_sk
     assert loop.collect() == {}, "the batch was handed to the loop with a skipped query in it"
     # Only what ann skipped is left: it comes back to ann (a batch is trained once all of it is answered).
     again = client.get(url, params={"annotator": "ann"}).json()
-    assert again["query_id"] == third and again["batch_answered"] == 2
+    # ann's own progress: one label of hers in the batch (bob answered the other), and this one left for her.
+    assert again["query_id"] == third and (again["batch_answered"], again["batch_total"]) == (1, 2)
     r = client.post(f"/api/v1/queries/{third}/label", json={"choice": "cant_decide", "annotator": "ann"})
     assert r.status_code == 201
     assert client.get(url, params={"annotator": "ann"}).status_code == 204
@@ -365,3 +374,116 @@ def test_several_labels_per_query_need_people(client):
         r.status_code == 422
         and r.json()["detail"] == "labels_per_query above 1 needs people to answer: use annotator human"
     )
+
+
+def test_a_query_is_leased_to_as_many_people_at_once_as_it_needs_labels(client):
+    """labels_per_query 2 and a batch of one query: ann and bob hold it side by side, cid gets nothing; both answer,
+    the query is labelled and aggregated, and nobody gets it twice."""
+    e = create(client, queries_per_iteration=1, labels_per_query=2)
+    add_queries(client, e["id"], 1)
+    client.post(f"/api/v1/experiments/{e['id']}/start", headers=AUTH)
+    url = f"/api/v1/experiments/{e['id']}/queries/next"
+    ann = client.get(url, params={"annotator": "ann"}).json()
+    bob = client.get(url, params={"annotator": "bob"}).json()
+    assert ann["query_id"] == bob["query_id"]
+    assert client.get(url, params={"annotator": "cid"}).status_code == 204
+    assert client.get(url, params={"annotator": "ann"}).json()["query_id"] == ann["query_id"]  # a reload
+    state = f"/api/v1/experiments/{e['id']}/annotation"
+    assert client.get(state, params={"annotator": "cid"}).json()["available"] == 0
+    (listed,) = client.get(f"/api/v1/experiments/{e['id']}/queries", params={"status": "leased"}, headers=AUTH).json()
+    assert listed["id"] == ann["query_id"]
+
+    label = f"/api/v1/queries/{ann['query_id']}/label"
+    assert client.post(label, json={"choice": "left", "annotator": "ann"}).status_code == 201
+    assert client.get(url, params={"annotator": "ann"}).status_code == 204  # never twice to one person
+    assert client.get(state, params={"annotator": "ann"}).json()["available"] == 0
+    assert client.get(url, params={"annotator": "cid"}).status_code == 204  # bob still holds the other place
+    assert client.post(label, json={"choice": "left", "annotator": "bob"}).status_code == 201
+    (done,) = client.get(f"/api/v1/experiments/{e['id']}/queries", headers=AUTH).json()
+    assert (done["status"], done["labels"], done["annotator"]) == ("labelled", 2, "ann, bob")
+    assert done["y"] == (1.0 if done["left_is_x"] else 0.0)
+    loop = DatabaseAnnotator(client.app.state.db, e["id"], seed=0, undo_grace_s=0.0)
+    loop._outstanding = [0]
+    assert loop.collect() == {0: done["y"]}
+    assert client.get(url, params={"annotator": "cid"}).status_code == 204
+
+
+def test_an_expired_lease_goes_back_to_the_pool_and_stays_its_holders_until_then(client):
+    """Two labels per query: ann's lease lapses; bob takes the other place and ann may still answer in hers. When a
+    lapsed lease's place is wanted, it goes to whoever asks, and the late answer is refused."""
+    from datetime import timedelta
+
+    from trainer.store.errors import Conflict
+    from trainer.store.labels import lease_next_query, submit_label
+    from trainer.store.models import utcnow
+
+    e = create(client, queries_per_iteration=2, labels_per_query=2)
+    add_queries(client, e["id"], 2)
+    client.post(f"/api/v1/experiments/{e['id']}/start", headers=AUTH)
+    db, long_ago = client.app.state.db, utcnow() - timedelta(seconds=120)
+    with db.session() as s:
+        first = lease_next_query(s, e["id"], "ann", 60, now=long_ago).id
+        assert lease_next_query(s, e["id"], "bob", 60).id == first  # its second place
+    with db.session() as s:
+        late = submit_label(s, first, "ann", "left")  # nobody needed ann's place: her answer counts
+        assert late.created and late.label.response_ms >= 120_000
+        second = lease_next_query(s, e["id"], "ann", 60, now=long_ago).id
+        assert second != first
+        assert lease_next_query(s, e["id"], "bob", 60).id == first  # bob's own lease comes back on a reload
+        submit_label(s, first, "bob", "right")
+        assert lease_next_query(s, e["id"], "bob", 60).id == second
+        assert lease_next_query(s, e["id"], "cid", 60).id == second  # ann's lapsed place, wanted now
+    with pytest.raises(Conflict, match="not leased to 'ann'"), db.session() as s:
+        submit_label(s, second, "ann", "left")
+    with db.session() as s:
+        assert lease_next_query(s, e["id"], "ann", 60) is None  # both places are taken
+    assert client.post(f"/api/v1/queries/{second}/release", json={"annotator": "cid"}).json()["released"]
+    with db.session() as s:
+        assert lease_next_query(s, e["id"], "ann", 60).id == second  # a released place is free at once
+        assert lease_next_query(s, e["id"], "dan", 60) is None
+
+
+def test_check_queries_look_like_any_other_and_score_each_annotator(client):
+    """The known answer never reaches an annotator (same keys, same kind of clip names); the figures score it:
+    eve answers every check on the wrong side (accuracy 0), ann rightly once and "can't decide" once (0.5)."""
+    from trainer.loop.queries import CheckQuery
+
+    e = create(client, queries_per_iteration=4, labels_per_query=2, check_share=0.5)
+    f = step_features()
+    ordinary = [Query(k, 1, f"seed-{k:02d}", 0, "it-0001", k, f, f) for k in (0, 2)]
+    checks = [CheckQuery(k, 1, "seed-05", k, f"seed-0{k}", 1, f, f, known_y=y) for k, y in ((1, 1.0), (3, 0.0))]
+    DatabaseAnnotator(client.app.state.db, e["id"], seed=0).request(
+        sorted([*ordinary, *checks], key=lambda q: q.query_id)
+    )
+    client.post(f"/api/v1/experiments/{e['id']}/start", headers=AUTH)
+    listed = {q["id"]: q for q in client.get(f"/api/v1/experiments/{e['id']}/queries", headers=AUTH).json()}
+    assert sorted(q["known_y"] for q in listed.values() if q["known_y"] is not None) == [0.0, 1.0]
+
+    def right_side(q: dict) -> str:
+        return "left" if (q["known_y"] == 1.0) == q["left_is_x"] else "right"
+
+    served: dict[str, list[dict]] = {"check": [], "own": []}
+    wrong = {"left": "right", "right": "left"}
+    for who in ("eve", "ann"):
+        for _ in range(4):
+            shown = client.get(f"/api/v1/experiments/{e['id']}/queries/next", params={"annotator": who})
+            q = listed[shown.json()["query_id"]]
+            served["own" if q["known_y"] is None else "check"].append(shown.json())
+            if q["known_y"] is None:
+                choice = "left"
+            elif who == "eve":
+                choice = wrong[right_side(q)]
+            else:
+                choice = right_side(q) if q["known_y"] == 1.0 else "cant_decide"
+            client.post(f"/api/v1/queries/{q['id']}/label", json={"choice": choice, "annotator": who})
+    assert {frozenset(r) for r in served["check"]} == {frozenset(r) for r in served["own"]}
+    assert all(word not in json.dumps(served["check"]) for word in ("known", "check"))
+    figures = {
+        a["name"]: a for a in client.get(f"/api/v1/experiments/{e['id']}/annotators", headers=AUTH).json()["annotators"]
+    }
+    assert (figures["eve"]["checks"], figures["eve"]["check_accuracy"]) == (2, 0.0)
+    assert (figures["ann"]["checks"], figures["ann"]["check_accuracy"]) == (2, 0.5)
+    records = [
+        json.loads(line) for line in client.get(f"/api/v1/experiments/{e['id']}/export", headers=AUTH).text.splitlines()
+    ]
+    assert sorted(r["known_y"] is not None for r in records) == [False] * 4 + [True] * 4

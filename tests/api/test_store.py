@@ -15,13 +15,14 @@ from alembic.migration import MigrationContext
 from sqlalchemy import func, select
 
 from trainer.annotators.base import Query
+from trainer.features.tasks import FEATURE_NAMES
 from trainer.store import Database, ExperimentRow, LabelRow, QueryRow
 from trainer.store.annotator import DatabaseAnnotator
 from trainer.store.choices import canonical_label
 from trainer.store.db import ALEMBIC_DIR
 from trainer.store.errors import Conflict, Forbidden, InvalidInput, NotFound, StoreError
-from trainer.store.labels import lease_next_query, submit_label, undo_label
-from trainer.store.models import Base, utcnow
+from trainer.store.labels import lease_next_query, query_status, submit_label, undo_label
+from trainer.store.models import Base, LeaseRow, SkipRow, utcnow
 
 T = 16
 
@@ -33,7 +34,7 @@ def db(database_url):
     database.dispose()
 
 
-def new_experiment(db: Database) -> int:
+def new_experiment(db: Database, **config) -> int:
     with db.session() as s:
         e = ExperimentRow(
             task="posture",
@@ -43,7 +44,7 @@ def new_experiment(db: Database) -> int:
             preset="tiny",
             seed=0,
             max_queries=20,
-            config={},
+            config=config,
         )
         s.add(e)
         s.flush()
@@ -51,7 +52,7 @@ def new_experiment(db: Database) -> int:
 
 
 def queries(n: int, start: int = 0) -> list[Query]:
-    f = np.tile([45.0, 0.0, 0.4, 50.0, 50.0, 0.0], (T, 1))
+    f = np.full((T, len(FEATURE_NAMES)), 0.5)
     return [Query(start + k, 1, f"seed-{k:02d}", 0, "it-0001", k, f, f + 1.0) for k in range(n)]
 
 
@@ -59,8 +60,8 @@ def test_migrations_build_the_schema_on_a_real_file(tmp_path):
     db = Database(f"sqlite:///{tmp_path / 'dapper.db'}")
     con = sqlite3.connect(tmp_path / "dapper.db")
     tables = {r[0] for r in con.execute("select name from sqlite_master where type='table'")}
-    assert {"experiments", "iterations", "policies", "clips", "queries", "labels", "annotators"} <= tables
-    assert con.execute("select version_num from alembic_version").fetchone() == ("0004",)
+    assert {"experiments", "iterations", "policies", "clips", "queries", "labels", "annotators", "leases"} <= tables
+    assert con.execute("select version_num from alembic_version").fetchone() == ("0005",)
     assert con.execute("pragma journal_mode").fetchone() == ("wal",)
     Database(db.url).dispose()  # migrating again is a no-op
     # The migrations build what the models say: nothing for autogenerate to add, drop or change.
@@ -88,6 +89,66 @@ def test_a_database_of_the_first_schema_upgrades_with_its_experiments(tmp_path):
         row = s.scalar(select(ExperimentRow))
         assert (row.name, row.status, row.served_at, row.annotator_waiting_at) == ("old", "running", None, None)
     db.dispose()
+
+
+def test_a_leased_query_survives_the_lease_table_migration_up_and_down(tmp_path):
+    """0005 moves each query's one lease to its own row and back, and keeps every label and skip: SQLite rebuilds
+    the queries table, whose old copy takes the rows that reference it along when it is dropped."""
+    url = f"sqlite:///{tmp_path / 'dapper.db'}"
+    cfg = Config()
+    cfg.set_main_option("script_location", str(ALEMBIC_DIR))
+    cfg.set_main_option("sqlalchemy.url", url)
+    command.upgrade(cfg, "0004")
+    con = sqlite3.connect(tmp_path / "dapper.db")
+    stamp = "'2026-12-01 00:00:00.000000'"
+    con.execute(
+        "insert into experiments (id, name, task, method, annotator, threshold, preset, seed, max_queries, config,"
+        " status, phase, progress, iteration, created_at, updated_at) values (1, 'old', 'posture', 'dapper', 'human',"
+        f" 0.3, 'fast', 0, 10, '{{}}', 'running', '', 0, 0, {stamp}, {stamp})"
+    )
+    con.execute(f"insert into annotators (id, name, created_at) values (1, 'ann', {stamp}), (2, 'bob', {stamp})")
+    con.execute(
+        "insert into policies (id, experiment_id, key, kind, iteration, checkpoint, features, created_at)"
+        f" values (1, 1, 'seed-00', 'seed', 0, '', '{{}}', {stamp})"
+    )
+    for qid, status, holder, until in (
+        (1, "leased", 1, "'2999-01-01 00:00:00.000000'"),
+        (2, "pending", "null", "null"),
+    ):
+        con.execute(
+            "insert into queries (id, experiment_id, iteration, loop_query_id, policy_x_id, episode_x, policy_i_id,"
+            " episode_i, left_is_x, features_x, features_i, status, closed, leased_to, lease_expires_at, leased_at,"
+            f" created_at) values ({qid}, 1, 1, {qid}, 1, 0, 1, 1, 1, '{{}}', '{{}}', '{status}', 0, {holder}, {until},"
+            f" {stamp if holder != 'null' else 'null'}, {stamp})"
+        )
+    con.execute(
+        "insert into labels (query_id, annotator_id, choice, y, left_is_x, response_ms, created_at)"
+        f" values (2, 2, 'left', 1.0, 1, 1500, {stamp})"
+    )
+    con.execute(f"insert into skips (query_id, annotator_id, skipped_at) values (1, 2, {stamp})")
+    con.commit()
+    con.close()
+
+    db = Database(url)
+    with db.session() as s:
+        (lease,) = s.scalars(select(LeaseRow))
+        assert (lease.query_id, lease.annotator_id, lease.leased_at.year, lease.expires_at.year) == (1, 1, 2026, 2999)
+        assert s.get(QueryRow, 1).status == "pending" and query_status(s.get(QueryRow, 1)) == "leased"
+        assert lease_next_query(s, 1, "ann", 60).id == 1  # still hers: a reload gets the same query
+        assert (s.scalar(select(func.count()).select_from(LabelRow)), len(s.scalars(select(SkipRow)).all())) == (1, 1)
+    db.dispose()
+
+    command.downgrade(cfg, "0004")
+    con = sqlite3.connect(tmp_path / "dapper.db")
+    assert con.execute("select status, leased_to from queries order by id").fetchall() == [
+        ("leased", 1),
+        ("pending", None),
+    ]
+    assert con.execute("select count(*) from labels").fetchone() == (1,)
+    assert con.execute("select count(*) from skips").fetchone() == (1,)
+    assert con.execute("select name from sqlite_master where name = 'leases'").fetchall() == []
+    con.close()
+    command.upgrade(cfg, "head")  # and up again
 
 
 @pytest.mark.parametrize(
@@ -140,10 +201,12 @@ def test_an_expired_lease_frees_the_query(db):
         submit_label(s, qid, "ann", "left")
 
 
-def test_concurrent_annotators_never_share_a_query_and_lose_no_label(database_url):
+@pytest.mark.parametrize("needed", [1, 2])
+def test_concurrent_annotators_never_overfill_a_query_and_lose_no_label(database_url, needed):
+    """Eight annotators at once: each query gets exactly its ``labels_per_query`` labels, from different people."""
     url = database_url
     first = Database(url)
-    exp = new_experiment(first)
+    exp = new_experiment(first, labels_per_query=needed)
     DatabaseAnnotator(first, exp, seed=0).request(queries(60))
     conflicts: list[str] = []
     answered: list[int] = []
@@ -170,9 +233,15 @@ def test_concurrent_annotators_never_share_a_query_and_lose_no_label(database_ur
     for t in threads:
         t.join()
     assert conflicts == []
-    assert sorted(answered) == sorted(set(answered)) and len(answered) == 60
+    assert sorted(answered) == sorted(q for q in set(answered) for _ in range(needed))
     with first.session() as s:
-        assert s.scalar(select(func.count()).select_from(LabelRow)) == 60
+        assert s.scalar(select(func.count()).select_from(LabelRow)) == 60 * needed
+        per_query = s.execute(
+            select(func.count(LabelRow.id), func.count(LabelRow.annotator_id.distinct())).group_by(LabelRow.query_id)
+        ).all()
+        assert set(per_query) == {(needed, needed)}
+        assert s.scalar(select(func.count()).select_from(LeaseRow)) == 0
+        assert {q.status for q in s.scalars(select(QueryRow))} == {"labelled"}
     first.dispose()
 
 
@@ -190,7 +259,7 @@ def test_collect_waits_for_the_whole_batch_then_closes_it(db):
             assert ann.collect() == {}  # half a batch is not a batch
     with db.session() as s:  # undo while the batch is open, answer again
         undo_label(s, ids[1], "ann")
-        assert s.get(QueryRow, ids[1]).status == "leased"
+        assert query_status(s.get(QueryRow, ids[1])) == "leased"
     assert ann.collect() == {}
     with db.session() as s:
         submit_label(s, ids[1], "ann", "left")

@@ -11,8 +11,8 @@ import time
 from dataclasses import dataclass, field
 from datetime import timedelta
 
-import numpy as np
 import pytest
+from rest_api import trot_features
 from sqlalchemy import func, select
 
 from trainer.annotators import LABELS, Query
@@ -147,7 +147,7 @@ def test_workers_take_turns_and_serve_a_waiting_annotator_first(db):
     assert claim(db, "w1") == b  # served last, but first now
 
     # While c's batch is out with people, c needs no worker; with its last label in, it does.
-    f = np.tile([45.0, 0.0, 0.4, 50.0, 50.0, 0.0], (16, 1))
+    f = trot_features()
     DatabaseAnnotator(db, c, seed=0).request([Query(0, 1, "seed-00", 0, "it-0001", 0, f, f)])
     set_fields(db, c, phase=Phase.WAITING_FOR_LABELS)
     assert not others_need_a_worker(db, b, "w1") and claim(db, "w3") is None

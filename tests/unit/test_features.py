@@ -20,9 +20,7 @@ def contacts(period_steps: int, offsets_steps: tuple[int, int, int, int], duty: 
     return phase < duty
 
 
-def run(
-    seq: np.ndarray, height: float = 0.45, incline: float = 0.0, feet: np.ndarray | None = None
-) -> np.ndarray:
+def run(seq: np.ndarray, height: float = 0.45, incline: float = 0.0, feet: np.ndarray | None = None) -> np.ndarray:
     """Features (T, N_FEATURES) of one robot given contacts (T, 4) and optionally foot centres (T, 4, 3)."""
     ex = FeatureExtractor(1, DT, FOOT_RADIUS)
     feet = np.zeros((len(seq), 4, 3)) if feet is None else feet

@@ -2,18 +2,24 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from trainer.annotators import Query, SimulatedAnnotator
+from trainer.features.extractor import d_pref, policy_features
+from trainer.features.tasks import FEATURE_NAMES, get_task
 from trainer.loop.config import ExperimentConfig, json_safe, read_jsonl
 from trainer.loop.experiment import Experiment, run_experiment
 from trainer.loop.methods import METHODS
+from trainer.loop.queries import CHECK_MARGIN, check_queries, is_check
 from trainer.loop.report import colour, parameter_curves
 from trainer.loop.runs import Run
 from trainer.loop.sweep import sweep_specs
+from trainer.preference.archive import PolicyArchive
 from trainer.rl.config import get_preset
 
 ITERATION_KEYS = {
@@ -58,14 +64,7 @@ def test_every_method_runs_two_iterations(method, tmp_path):
     assert set(json.loads((tmp_path / "config.json").read_text())) >= {"method", "task", "threshold", "seed"}
     for q in queries:
         assert q["y"] in (0.0, 0.5, 1.0)
-        assert set(q["features_x"]) == {
-            "body_height",
-            "body_incline",
-            "gait_cycle_fl",
-            "phase_fl_fr",
-            "phase_fl_rl",
-            "phase_fl_rr",
-        }
+        assert set(q["features_x"]) == set(FEATURE_NAMES)  # the feature table, whatever its width
         # The label convention: y = 1 means x was preferred, i.e. had the smaller error (simulated annotator).
         if q["y"] != 0.5:
             assert (q["y"] == 1.0) == (q["d_pref_x"] < q["d_pref_i"])
@@ -224,6 +223,7 @@ def test_ex3_curves_group_dapper_runs_by_one_parameter(tmp_path):
         ("ties", "yes", "ties must be true or false, got 'yes'"),
         ("rd_every", 2.5, "rd_every must be an integer, got 2.5"),
         ("beta", None, "beta must be set"),
+        ("check_share", 0.6, r"check_share must be in \[0(\.0)?, 0\.5\], got 0\.6"),
     ],
 )
 def test_bad_choices_are_named(field, value, message):
@@ -251,3 +251,57 @@ def test_outputs_are_where_the_cli_documents_them(tmp_path: Path):
     assert (d_pref.step, d_pref.value) == (1, pytest.approx(line["d_pref"], rel=1e-6))
     curve = events.Scalars(next(t for t in tags if t.startswith("policy.") and t.endswith("/it-0001")))
     assert [e.step for e in curve] == list(range(1, len(curve) + 1)) and len(curve) == get_preset("tiny").num_iterations
+
+
+def test_check_queries_take_their_share_of_each_batch_and_never_reach_r_h_or_d(tmp_path):
+    """check_share 0.4 of batches of 5: two check queries each, whose known answer is Eq. d's (the simulated
+    annotator gives it), and R_H and D are fitted on the other labels only."""
+    cfg = tiny("dapper", max_queries=15, check_share=0.4, threshold=0.0, stop_at_convergence=False)
+    run_experiment(cfg, tmp_path)
+    queries, iterations = read_jsonl(tmp_path / "queries.jsonl"), read_jsonl(tmp_path / "iterations.jsonl")
+    checks = [q for q in queries if is_check(q)]
+    assert [sum(is_check(q) for q in queries if q["iteration"] == it) for it in (1, 2, 3)] == [2, 2, 2]
+    task = get_task("posture")
+    for q in checks:  # the known answer is Eq. d's at the run's threshold, which is what the simulated one gave
+        ids = (q["policy_x"], q["episode_x"], q["policy_i"], q["episode_i"])
+        query = Query(0, q["iteration"], *ids, *_steps(tmp_path, q))
+        assert q["known_y"] == SimulatedAnnotator(task, cfg.threshold).label(query) == q["y"]
+        assert q["known_y"] == (1.0 if q["d_pref_x"] < q["d_pref_i"] else 0.0)
+    for it in iterations:
+        own = sum(not is_check(q) for q in queries if q["iteration"] <= it["iteration"])
+        assert it["reward_model"]["pairs"] == it["discriminator"]["pairs"] == own
+        assert it["discriminable_rate"] == 1.0 and it["checks"] == 2  # threshold 0: every own query decided
+    # A check's place in its batch tells nothing: they are not always last (ids run on in batch order).
+    assert [q["query_id"] for q in queries] == list(range(len(queries)))
+    places = {k for it in (1, 2, 3) for k, q in enumerate(q for q in queries if q["iteration"] == it) if is_check(q)}
+    assert places != {3, 4}
+
+
+def _steps(run: Path, row: dict) -> tuple[np.ndarray, np.ndarray]:
+    archive = PolicyArchive(run / "policies")
+    return archive.features(row["policy_x"])[row["episode_x"]], archive.features(row["policy_i"])[row["episode_i"]]
+
+
+def test_check_queries_are_drawn_among_the_pairs_far_enough_apart_else_the_widest(tmp_path):
+    run_experiment(tiny("baseline", max_queries=10), tmp_path)
+    archive, task = PolicyArchive(tmp_path / "policies"), get_task("posture")
+    refs = [(k, e) for k in archive.ids() for e in range(len(archive.features(k)))]
+    errors = {ref: float(d_pref(policy_features(archive.features(ref[0])[ref[1]]), task)) for ref in refs}
+    gaps = {frozenset(p): abs(errors[p[0]] - errors[p[1]]) for p in itertools.combinations(refs, 2)}
+
+    def drawn(count: int, margin: float) -> list[frozenset]:
+        checks = check_queries(archive, task, 2, count, np.random.default_rng(count), margin)
+        for q in checks:  # the known answer: the side with the smaller d_pref
+            x, i = (q.policy_x, q.episode_x), (q.policy_i, q.episode_i)
+            assert q.known_y == (1.0 if errors[x] < errors[i] else 0.0) and errors[x] != errors[i]
+        pairs = [frozenset(((q.policy_x, q.episode_x), (q.policy_i, q.episode_i))) for q in checks]
+        assert len(set(pairs)) == len(pairs) == count
+        return pairs
+
+    wide = {p for p, gap in gaps.items() if gap > 0.1}
+    assert 5 < len(wide) < len(gaps)
+    assert set(drawn(len(wide), 0.1)) == wide  # every pair that far apart can be drawn, and only those
+    assert set(drawn(5, 0.1)) <= wide
+    far = sum(gap > CHECK_MARGIN for gap in gaps.values())
+    widest = sorted(gaps.values(), reverse=True)[: far + 3]
+    assert sorted((gaps[p] for p in drawn(far + 3, CHECK_MARGIN)), reverse=True) == pytest.approx(widest)

@@ -69,6 +69,7 @@ class ExperimentConfig:
     aggregation: str = option(
         "majority", "several labels as one: the most given (a tie: can't decide) or mean y", choices=AGGREGATIONS
     )
+    check_share: float = option(0.0, "each batch's share of check queries (known answers)", minimum=0.0, maximum=0.5)
     alpha: float = option(
         5.0, "query-sampling temperature (the paper's 1e-3 samples uniformly)", minimum=0.0, maximum=1000.0
     )

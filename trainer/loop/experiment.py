@@ -38,6 +38,7 @@ from trainer.loop.config import (
 from trainer.loop.methods import Method, get_method
 from trainer.loop.parts import build_parts
 from trainer.loop.progress import Phase, ProgressFn
+from trainer.loop.queries import WithChecks, is_check, known_answer
 from trainer.loop.tracking import NoLogger, RunLogger, make_logger
 from trainer.preference.archive import ArchiveEntry, PolicyArchive, write_json_atomic
 from trainer.preference.discriminator import Discriminator
@@ -79,7 +80,7 @@ class Experiment:
         self.logger: RunLogger = NoLogger() if read_only else make_logger(self.cfg.logger, self.out)
         self.archive = PolicyArchive(self.out / "policies")
         parts = build_parts(self.method, self.cfg, self.training, self.task, self.archive, self._seed)
-        self.learner, self.query_maker = parts.learner, parts.query_maker
+        self.learner, self.query_maker = parts.learner, WithChecks(parts.query_maker, self.task, self.cfg.check_share)
         self.diversity, self.update = parts.diversity, parts.update
         self.iterations = read_jsonl(self.out / "iterations.jsonl")
         done = self.iterations[-1]["iteration"] if self.iterations else 0
@@ -137,7 +138,7 @@ class Experiment:
         # Query collection: N queries, each with a label from the annotator.
         self.progress({"phase": Phase.QUERY_COLLECTION, "iteration": i, "queries": self.total_queries})
         n = min(self.cfg.queries_per_iteration, self.cfg.max_queries - self.total_queries)
-        asked = {frozenset((q["policy_x"], q["policy_i"])) for q in self.queries}
+        asked = {frozenset((q["policy_x"], q["policy_i"])) for q in self.queries if not is_check(q)}
         rng = np.random.default_rng(self._seed("queries", i))
         queries, sample_info = self.query_maker.make(
             self.archive, i, current, n, self.total_queries, rng, discriminator, asked
@@ -202,7 +203,7 @@ class Experiment:
     def _answer(self, queries: list[Query]) -> list[dict]:
         """The ``queries.jsonl`` rows of the queries, once the annotator has labelled them all."""
         answers = collect_answers(self.annotator, queries, self.cfg.poll_interval)
-        return [query_row(q, answers[q.query_id], self.task) for q in queries]
+        return [query_row(q, answers[q.query_id], self.task) | known_answer(q) for q in queries]
 
     def _log_iteration(
         self,
@@ -257,7 +258,9 @@ def run_seed(seed: int, *keys: object) -> int:
 
 
 def _decided_share(rows: list[dict]) -> float | None:
-    """The share of labels that decided (y != 0.5), the paper's discrimination rate; None without labels."""
+    """The share of labels that decided (y != 0.5), the paper's discrimination rate, over the method's own queries
+    (check queries are decidable by construction); None without labels."""
+    rows = [r for r in rows if not is_check(r)]
     return float(np.mean([r["y"] != 0.5 for r in rows])) if rows else None
 
 

@@ -4,17 +4,19 @@ Policy-to-policy (DAPPER and its ablations) pairs the new policy's trajectory wi
 partner drawn by D; its archive starts with seed policies, and pairs of seeds are asked before iteration 1.
 Within-policy (the PbRL baseline, SURF, PEBBLE) pairs two episodes of the current policy's own experience.
 Both decide the policy's query bank (the episodes stored for queries and clips) and what to ask; the loop decides
-when.
+when. ``WithChecks`` mixes check queries into either's batches: pairs of archived trajectories whose better side
+is known from the task's targets, asked to measure the annotators and never trained on.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass, replace
 from typing import Protocol
 
 import numpy as np
 
 from trainer.annotators import Query
-from trainer.features.extractor import d_pref
+from trainer.features.extractor import d_pref, policy_features
 from trainer.features.tasks import Task, named
 from trainer.loop.learners import SeedFn
 from trainer.loop.progress import Phase, ProgressFn
@@ -181,3 +183,106 @@ def _queries(
         Query(first_id + k, iteration, x, ex, current, ei, archive.features(x)[ex], bank_i[ei])
         for k, (x, ex, ei) in enumerate(pairs)
     ]
+
+
+CHECK_MARGIN = 0.5
+"""How far apart in d_pref a check query's trajectories are (at least): wider than the largest of the paper's
+thresholds (0.4), so that Eq. d decides it and the better side is plain on video."""
+
+
+@dataclass
+class CheckQuery(Query):
+    """A query whose answer is known: the trajectory with the smaller d_pref is the better one. It measures the
+    annotator and is never given to R_H or D."""
+
+    known_y: float = 0.5
+    """y of the better side: 1 when x's d_pref is the smaller."""
+
+
+def is_check(row: dict) -> bool:
+    """Whether a ``queries.jsonl`` row is a check query's (the loop trains on every other row)."""
+    return row.get("known_y") is not None
+
+
+def known_answer(query: Query) -> dict:
+    """The fields a check query adds to its ``queries.jsonl`` row."""
+    return {"known_y": query.known_y} if isinstance(query, CheckQuery) else {}
+
+
+def check_queries(
+    archive: PolicyArchive,
+    task: Task,
+    iteration: int,
+    count: int,
+    rng: np.random.Generator,
+    margin: float = CHECK_MARGIN,
+) -> list[CheckQuery]:
+    """``count`` distinct pairs of archived trajectories more than ``margin`` apart in d_pref, drawn uniformly
+    among all such pairs (the widest pairs when fewer are that far apart), each side x or i at random. Their
+    ``query_id`` is the caller's to set."""
+    keys = archive.ids()
+    errors = np.concatenate([d_pref(policy_features(archive.features(k)), task) for k in keys])
+    refs = [(k, e) for k in keys for e in range(len(archive.features(k)))]
+    order = np.argsort(errors, kind="stable")
+    e = errors[order]
+    # In ascending order, the trajectories wide enough above the k-th one are the suffix from first[k] on.
+    first = np.searchsorted(e, e + margin, side="right")
+    wide = len(e) - first
+    ends = np.cumsum(wide)
+    if ends[-1] >= count:
+        flat = rng.choice(int(ends[-1]), size=count, replace=False)
+        low = np.searchsorted(ends, flat, side="right")
+        high = first[low] + flat - (ends[low] - wide[low])
+    else:  # the widest pairs: each joins one of the `count` smallest errors with one of the `count` largest
+        k = min(count, len(e))
+        low, high = (a.ravel() for a in np.meshgrid(np.arange(k), np.arange(len(e) - k, len(e)), indexing="ij"))
+        gap = np.where(low < high, e[high] - e[low], 0.0)
+        best = [b for b in np.argsort(-gap, kind="stable")[:count] if gap[b] > 0]
+        low, high = low[best], high[best]
+    flips = rng.random(len(low)) < 0.5
+    queries = []
+    for a, b, flip in zip(order[low], order[high], flips, strict=True):
+        (x, ex), (i, ei) = (refs[b], refs[a]) if flip else (refs[a], refs[b])
+        fx, fi = archive.features(x)[ex], archive.features(i)[ei]
+        queries.append(CheckQuery(-1, iteration, x, ex, i, ei, fx, fi, known_y=0.0 if flip else 1.0))
+    return queries
+
+
+class WithChecks:
+    """A query maker whose every batch of N holds floor(share x N) check queries in place of as many of its own,
+    in a random order and numbered in that order, so that neither a query's place nor its id tells a check from
+    the others. Seed queries (iteration 0) stay the method's own: they are the labels R_H and D start from."""
+
+    def __init__(self, inner: QueryMaker, task: Task, share: float) -> None:
+        self.inner, self.task, self.share = inner, task, share
+        self.needs_discriminator = inner.needs_discriminator
+
+    def seed_archive(self, archive: PolicyArchive, progress: ProgressFn) -> None:
+        self.inner.seed_archive(archive, progress)
+
+    def seed_queries(
+        self, archive: PolicyArchive, total: int, first: int, count: int, rng: np.random.Generator
+    ) -> list[Query]:
+        return self.inner.seed_queries(archive, total, first, count, rng)
+
+    def bank(self, i: int, policy: Policy, evaluation: Rollout) -> Rollout:
+        return self.inner.bank(i, policy, evaluation)
+
+    def make(
+        self,
+        archive: PolicyArchive,
+        iteration: int,
+        current: str,
+        n: int,
+        first_id: int,
+        rng: np.random.Generator,
+        discriminator: Discriminator,
+        asked: set[frozenset[str]],
+    ) -> tuple[list[Query], dict]:
+        checks = int(round(self.share * n, 9))  # rounded down, past a float's error: 0.29 of 100 is 29
+        own, info = self.inner.make(archive, iteration, current, n - checks, first_id, rng, discriminator, asked)
+        if not checks:
+            return own, info
+        batch = own + check_queries(archive, self.task, iteration, checks, rng)
+        order = rng.permutation(len(batch))
+        return [replace(batch[k], query_id=first_id + pos) for pos, k in enumerate(order)], info | {"checks": checks}

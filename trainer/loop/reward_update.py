@@ -12,6 +12,7 @@ import numpy as np
 from trainer.features.tasks import N_FEATURES, Task
 from trainer.loop.learners import SeedFn
 from trainer.loop.methods import Method
+from trainer.loop.queries import is_check
 from trainer.preference.archive import PolicyArchive
 from trainer.preference.discriminator import Discriminator
 from trainer.preference.reward_model import PreferencePairs, PreferenceRewardConfig, PreferenceRewardModel
@@ -38,7 +39,8 @@ class RewardUpdate:
         self._latest: tuple[int, PreferenceRewardModel, Discriminator, dict] | None = None
 
     def labelled_pairs(self, queries: list[dict], upto: int) -> PreferencePairs:
-        rows = [q for q in queries if q["iteration"] <= upto]
+        """The labels of iterations 0..upto, check queries' aside: they measure the annotator, not the task."""
+        rows = [q for q in queries if q["iteration"] <= upto and not is_check(q)]
         if not rows:
             empty = np.zeros((0, self.episode_length, N_FEATURES))
             return PreferencePairs(empty, empty, np.zeros(0))

@@ -113,7 +113,16 @@ class GaitControllerConfig:
 
 
 COMMAND_NAMES = (
-    "height", "incline", "cycle", "offset_fr", "offset_rl", "offset_rr", "vx", "vy", "yaw_rate", "swing_height"
+    "height",
+    "incline",
+    "cycle",
+    "offset_fr",
+    "offset_rl",
+    "offset_rr",
+    "vx",
+    "vy",
+    "yaw_rate",
+    "swing_height",
 )
 """The gait commands, the first actions of the gait action space in this order."""
 N_COMMANDS = len(COMMAND_NAMES)

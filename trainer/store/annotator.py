@@ -19,8 +19,9 @@ from trainer.store.models import ClipRow, ExperimentRow, PolicyRow, QueryRow, ut
 class DatabaseAnnotator:
     """``Annotator`` whose answers arrive through the database.
 
-    ``request`` stores each query with a random side mapping (x on the left or the right) and its clips when a
-    renderer is given; ``collect`` hands
+    ``request`` stores each query with a random side mapping (x on the left or the right), its clips when a
+    renderer is given, and a check query's known answer (``trainer.loop.queries.CheckQuery``: the store does not
+    import the loop, so it reads ``known_y`` off any query that has one); ``collect`` hands
     the loop a batch only when every query of it has its labels (``labels_per_query``, aggregated into one by the
     experiment's ``aggregation``) and the newest answer is ``undo_grace_s`` old, and
     closes the batch in the same transaction, so an annotator can still undo their last answer for a moment and
@@ -112,6 +113,7 @@ class DatabaseAnnotator:
                         left_is_x=bool(self.rng.random() < 0.5),
                         features_x=named(policy_features(q.features_x)),
                         features_i=named(policy_features(q.features_i)),
+                        known_y=getattr(q, "known_y", None),
                     )
                 )
         self._outstanding = [q.query_id for q in queries]

@@ -1,7 +1,8 @@
 """Per-annotator figures of an experiment: how much each person answered, how fast, how often they could not
-decide and how often they agreed with the others, so that a researcher can spot a careless or a struggling
-annotator while the study runs; and the agreement of all of them (Krippendorff's alpha) where queries have
-several labels (``labels_per_query``)."""
+decide, how often they agreed with the others and how often they got the check queries right (``check_share``:
+queries whose answer is known), so that a researcher can spot a careless or a struggling annotator while the study
+runs; and the agreement of all of them (Krippendorff's alpha) where queries have several labels
+(``labels_per_query``)."""
 
 from __future__ import annotations
 
@@ -30,6 +31,11 @@ class AnnotatorFigures:
     agreement: float | None
     """Share of this annotator's labels on queries others answered too that match the others' majority (a tie
     among the others counts as "can't decide"); None when no query of theirs has another label."""
+    checks: int
+    """Check queries this annotator answered."""
+    check_accuracy: float | None
+    """Share of those answered on the known side; "can't decide" counts as wrong, since the sides of a check query
+    are far apart in d_pref. None without any."""
     first_label_at: datetime
     last_label_at: datetime
 
@@ -47,7 +53,13 @@ def annotator_figures(session: Session, experiment_id: int) -> Agreement:
     """The experiment's agreement and one entry per annotator who answered in it, the most answers first."""
     rows = session.execute(
         select(
-            AnnotatorRow.name, LabelRow.query_id, LabelRow.y, LabelRow.choice, LabelRow.response_ms, LabelRow.created_at
+            AnnotatorRow.name,
+            LabelRow.query_id,
+            LabelRow.y,
+            LabelRow.choice,
+            LabelRow.response_ms,
+            LabelRow.created_at,
+            QueryRow.known_y,
         )
         .join(LabelRow, LabelRow.annotator_id == AnnotatorRow.id)
         .join(QueryRow, QueryRow.id == LabelRow.query_id)
@@ -71,6 +83,7 @@ def annotator_figures(session: Session, experiment_id: int) -> Agreement:
     figures = []
     for name, answers in by_name.items():
         times = [a.response_ms for a in answers if a.response_ms is not None]
+        checks = [a.y == a.known_y for a in answers if a.known_y is not None]
         figures.append(
             AnnotatorFigures(
                 name=name,
@@ -79,6 +92,8 @@ def annotator_figures(session: Session, experiment_id: int) -> Agreement:
                 median_response_ms=float(statistics.median(times)) if times else None,
                 skips=skips.get(name, 0),
                 agreement=_agreement_with_others(name, answers, by_query),
+                checks=len(checks),
+                check_accuracy=sum(checks) / len(checks) if checks else None,
                 first_label_at=answers[0].created_at,
                 last_label_at=answers[-1].created_at,
             )

@@ -154,15 +154,21 @@ class QueryRow(Base):
     features_x: Mapped[dict] = mapped_column(JSON)
     features_i: Mapped[dict] = mapped_column(JSON)
     status: Mapped[str] = mapped_column(String(20), default="pending", index=True)
+    """pending until the query has its experiment's ``labels_per_query`` labels, then labelled. Whether someone
+    holds it now is its leases' to say (``trainer.store.labels.query_status``), not a third value here."""
     closed: Mapped[bool] = mapped_column(Boolean, default=False)
     """Set when the worker has taken the batch's labels; from then on they cannot be undone."""
-    leased_to: Mapped[int | None] = mapped_column(ForeignKey("annotators.id"), nullable=True)
-    lease_expires_at: Mapped[datetime | None] = mapped_column(UTCDateTime(), nullable=True)
-    leased_at: Mapped[datetime | None] = mapped_column(UTCDateTime(), nullable=True)
+    known_y: Mapped[float | None] = mapped_column(Float, nullable=True)
+    """A check query's known answer (y of the side with the smaller d_pref); None for the loop's own queries.
+    Researchers see it; nothing an annotator is sent does."""
     created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
 
     labels: Mapped[list[LabelRow]] = relationship(back_populates="query", order_by="LabelRow.id")
     """One per annotator who answered; the query is labelled when it has its experiment's ``labels_per_query``."""
+    leases: Mapped[list[LeaseRow]] = relationship(
+        back_populates="query", order_by="LeaseRow.leased_at", cascade="all, delete-orphan"
+    )
+    """One per annotator who holds the query now: as many as it still needs labels (``trainer.store.labels``)."""
 
 
 class LabelRow(Base):
@@ -182,6 +188,22 @@ class LabelRow(Base):
     created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
 
     query: Mapped[QueryRow] = relationship(back_populates="labels")
+
+
+class LeaseRow(Base):
+    """The clips of a query were served to this annotator at ``leased_at``; their place among the query's missing
+    labels is theirs until ``expires_at``, and after that until someone else needs it. Unique per (query,
+    annotator): a person holds a query once, and never one they answered."""
+
+    __tablename__ = "leases"
+
+    query_id: Mapped[int] = mapped_column(ForeignKey("queries.id", ondelete="CASCADE"), primary_key=True)
+    annotator_id: Mapped[int] = mapped_column(ForeignKey("annotators.id"), primary_key=True, index=True)
+    leased_at: Mapped[datetime] = mapped_column(UTCDateTime())
+    """When the clips were served: the answer's response time counts from here."""
+    expires_at: Mapped[datetime] = mapped_column(UTCDateTime())
+
+    query: Mapped[QueryRow] = relationship(back_populates="leases")
 
 
 class SkipRow(Base):
