@@ -31,28 +31,31 @@ def parser() -> argparse.ArgumentParser:
         default=None,
         metavar="THRESHOLD",
         help="run headless: the default experiment is answered by the simulated annotator at this "
-        "threshold (small, medium, large or a number) through the database",
+        "threshold (small, medium, large, a number, or study:ID, a study experiment's fit) through the database",
     )
     add_experiment_options(up, skip=("annotator", "threshold"))
     return root
 
 
 def default_experiment(settings: Settings, args: argparse.Namespace) -> tuple[int, bool]:
-    """The experiment `dapper up` works on: the newest one, or a new running one (id, created)."""
+    """The experiment `dapper up` works on: the newest one, or a new running one (id, created). A threshold
+    ``study:ID`` is read from this database before the new row's transaction takes its write lock."""
     db = Database(settings.url)
     try:
         with db.session() as s:
-            newest = s.scalar(select(ExperimentRow).order_by(ExperimentRow.id.desc()).limit(1))
-            if newest is not None and args.simulated is None:
-                return newest.id, False
-            human = args.simulated is None
-            cfg = experiment_config(
-                args,
-                annotator="human" if human else "simulated",
-                threshold="medium" if human else args.simulated,
-            )
-            label = "human" if human else f"simulated {cfg.threshold:g}"
-            row = experiment_row(cfg, name=f"{args.task} ({label})", status="running")
+            newest = s.scalar(select(ExperimentRow.id).order_by(ExperimentRow.id.desc()).limit(1))
+        if newest is not None and args.simulated is None:
+            return newest, False
+        human = args.simulated is None
+        cfg = experiment_config(
+            args,
+            annotator="human" if human else "simulated",
+            threshold="medium" if human else args.simulated,
+        )
+        label = "human" if human else f"simulated {cfg.threshold:g}"
+        kind = "study, " if cfg.kind == "study" else ""
+        with db.session() as s:
+            row = experiment_row(cfg, name=f"{args.task} ({kind}{label})", status="running")
             s.add(row)
             s.flush()
             return row.id, True

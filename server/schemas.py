@@ -8,7 +8,7 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field, create_model
 
 from trainer.loop.config import OPTIONS, ExperimentConfig
-from trainer.loop.options import RUN, Option
+from trainer.loop.options import RECORDED, RUN, Option
 
 ExperimentAction = Literal["start", "pause", "resume", "stop"]
 
@@ -22,8 +22,9 @@ PYTHON_TYPES: dict[str, object] = {
     "targets": dict[str, float],
 }
 
-API_OPTIONS = tuple(opt for opt in OPTIONS if opt.group != RUN)
-"""The settings the REST API and the form offer: all but how a run uses its machine, which the worker decides."""
+API_OPTIONS = tuple(opt for opt in OPTIONS if opt.group not in (RUN, RECORDED))
+"""The settings the REST API and the form offer: all but how a run uses its machine, which the worker decides, and
+what dapper records itself."""
 
 
 def _option_field(opt: Option) -> tuple[object, object]:
@@ -53,9 +54,11 @@ class _Create(BaseModel):
         description="What the annotators read before their first query and on demand; plain text (line breaks kept)",
     )
 
-    def config(self) -> ExperimentConfig:
-        """The validated configuration this request asks for (a ValueError naming a bad setting)."""
-        return ExperimentConfig(**{opt.name: getattr(self, opt.name) for opt in API_OPTIONS}).validated()
+    def config(self, **resolved: object) -> ExperimentConfig:
+        """The validated configuration this request asks for, with ``resolved`` values instead of the given ones
+        (a study's threshold); a ValueError naming a bad setting."""
+        given = {opt.name: getattr(self, opt.name) for opt in API_OPTIONS}
+        return ExperimentConfig(**(given | resolved)).validated()
 
 
 ExperimentCreate = create_model(
@@ -121,6 +124,8 @@ class AnnotationState(ProgressOut):
     """The labels the experiment asks for: ``max_queries`` times ``labels_per_query``."""
     instructions: str = ""
     """The researcher's instructions to the annotators, plain text: the page shows them as text, never as HTML."""
+    kind: str = "loop"
+    """The experiment's kind: what the waiting screen says is being prepared (a policy, or a study's clips)."""
 
 
 class IterationOut(BaseModel):
@@ -300,3 +305,36 @@ class LabelOut(BaseModel):
     left_is_x: bool
     response_ms: int | None
     created: bool
+
+
+class StudyFitOut(BaseModel):
+    """The logistic curve P(decided | d_disc) fitted to a study's answers (docs/study.md, "What the fit means")."""
+
+    threshold: float | None
+    """The d_disc at which half the answers are decided (None: see ``unfitted``)."""
+    scale: float | None = None
+    interval: list[float] | None = None
+    """The threshold's 95 % bootstrap interval (pairs resampled)."""
+    wrong_share: float | None = None
+    """Among decided answers to pairs above the threshold, the share that chose the policy farther from f*."""
+    pairs: int | None = None
+    """Pairs with an answer."""
+    answers: int
+    decided: int
+
+
+class AnnotatorFitOut(StudyFitOut):
+    """One annotator's own fit, or why their answers place none."""
+
+    unfitted: str | None
+    """Why this annotator's answers place no curve of their own (all of one kind); None when they do."""
+
+
+class StudyOut(StudyFitOut):
+    """A study experiment's fit to every answer so far, and one per annotator (by name)."""
+
+    annotators: dict[str, AnnotatorFitOut]
+    pairs_asked: int
+    answers_asked: int
+    """The pairs times ``labels_per_query``: the answers the study is done with."""
+    figure_url: str

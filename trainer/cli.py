@@ -10,9 +10,10 @@ from pathlib import Path
 from trainer.campaign.cli import add_campaign_parser, run_campaign_command
 from trainer.features.tasks import TASKS, load_task_file
 from trainer.loop.config import OPTIONS, ExperimentConfig
-from trainer.loop.options import ADVANCED, BASIC, RUN, parse_targets
+from trainer.loop.options import ADVANCED, BASIC, RECORDED, RUN, parse_targets
 from trainer.rl.config import PRESETS, TARGET_REWARDS
 from trainer.study.cli import add_study_parser, run_study_command
+from trainer.study.threshold import resolve_threshold
 
 GROUP_TITLES = {
     BASIC: "experiment",
@@ -26,7 +27,7 @@ def add_experiment_options(p: argparse.ArgumentParser, skip: tuple[str, ...] = (
     checked by ``ExperimentConfig.validated``, as for the REST API, so that both say the same thing."""
     groups = {key: p.add_argument_group(title) for key, title in GROUP_TITLES.items()}
     for opt in OPTIONS:
-        if opt.name in skip:
+        if opt.name in skip or opt.group == RECORDED:
             continue
         text = opt.help + (
             f"; {'e.g.' if opt.open_choices else 'one of:'} {', '.join(opt.choices)}" if opt.choices else ""
@@ -41,14 +42,18 @@ def add_experiment_options(p: argparse.ArgumentParser, skip: tuple[str, ...] = (
 
 
 def experiment_config(args: argparse.Namespace, **fields: object) -> ExperimentConfig:
-    """The validated config the flags of ``add_experiment_options`` name, with ``fields`` on top."""
-    given = {opt.name: getattr(args, opt.name) for opt in OPTIONS if hasattr(args, opt.name)}
+    """The validated config the flags of ``add_experiment_options`` name, with ``fields`` on top; a threshold
+    ``study:ID`` (the configured database's study experiment) or ``study:DIR`` (a study folder) is resolved to its
+    fitted number, recorded as ``threshold_source``."""
+    given = {opt.name: getattr(args, opt.name) for opt in OPTIONS if hasattr(args, opt.name)} | fields
     if str(given.get("task", "")).endswith(".toml"):  # a task file: its name and targets (docs/tasks.md)
         if given.get("targets") is not None:
             raise ValueError("give the targets in the task file or with --targets, not both")
         task = load_task_file(Path(given["task"]))
         given |= {"task": task.name, "targets": task.targets}
-    return ExperimentConfig(**(given | fields)).validated()
+    if "threshold" in given:
+        given["threshold"], given["threshold_source"] = resolve_threshold(given["threshold"])
+    return ExperimentConfig(**given).validated()
 
 
 def _experiment_args(p: argparse.ArgumentParser, many: bool) -> None:
@@ -56,7 +61,12 @@ def _experiment_args(p: argparse.ArgumentParser, many: bool) -> None:
     if many:
         add_experiment_options(p, skip=("method", "threshold", "seed"))
         p.add_argument("--methods", default="dapper,baseline,dapper-no-rd", help="comma-separated")
-        p.add_argument("--thresholds", default="medium", help="comma-separated: small, medium, large or numbers")
+        p.add_argument(
+            "--thresholds",
+            default="medium",
+            help="comma-separated: small, medium, large, numbers, or study:DIR / study:ID, which stands for three: "
+            "2/3, 1 and 4/3 of the study's fitted threshold, as the paper's 0.2, 0.3 and 0.4",
+        )
         p.add_argument("--seeds", default="0,1", help="comma-separated")
         p.add_argument("--jobs", type=int, default=None, help="runs at once (default: one per two cores)")
     else:
@@ -128,7 +138,7 @@ def _run(args: argparse.Namespace) -> dict:
 
     from trainer.loop.experiment import Experiment
 
-    cfg = experiment_config(args)
+    cfg = loop_only(experiment_config(args))
     bar = tqdm(total=cfg.max_queries, desc=f"{cfg.method} {cfg.task}", unit="query")
 
     def progress(event: dict) -> None:
@@ -148,11 +158,23 @@ def _run(args: argparse.Namespace) -> dict:
 
 def _sweep(args: argparse.Namespace) -> list[dict]:
     from trainer.loop.sweep import run_sweep, sweep_specs
+    from trainer.study.threshold import sweep_levels
 
-    base = experiment_config(args)
+    base = loop_only(experiment_config(args))
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
-    thresholds = [t.strip() for t in args.thresholds.split(",") if t.strip()]
+    thresholds = [level for t in args.thresholds.split(",") if t.strip() for level in sweep_levels(t.strip())]
     return run_sweep(sweep_specs(base, methods, thresholds, _seeds(args.seeds), args.out), args.jobs)
+
+
+def loop_only(cfg: ExperimentConfig) -> ExperimentConfig:
+    """``cfg`` if it is the loop's: these commands run the loop, and a study runs on the platform or as
+    `dapper study discriminability`."""
+    if cfg.kind != "loop":
+        raise ValueError(
+            f"kind {cfg.kind} runs on the platform (dapper up --kind study, or the REST API), or headless as "
+            "dapper study discriminability; this command runs the loop"
+        )
+    return cfg
 
 
 def _seeds(text: str) -> list[int]:

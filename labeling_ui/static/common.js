@@ -71,13 +71,18 @@ window.dapper = (() => {
     return pendingAsk;
   }
 
-  /* A file behind the token (export, checkpoints): fetched with the header, then saved. */
-  async function download(url, filename) {
+  /* A file behind the token (a figure, an export, a checkpoint), fetched with the header, as a Blob. */
+  async function file(url) {
     const token = localStorage.getItem(TOKEN_KEY) || "";
     const response = await fetch(url, { headers: { Authorization: `Bearer ${token}` } });
     if (!response.ok) throw new Error(`download failed: ${response.status}`);
+    return response.blob();
+  }
+
+  /* A file behind the token, saved under ``filename``. */
+  async function download(url, filename) {
     const link = document.createElement("a");
-    link.href = URL.createObjectURL(await response.blob());
+    link.href = URL.createObjectURL(await file(url));
     link.download = filename;
     link.click();
     setTimeout(() => URL.revokeObjectURL(link.href), 10000);
@@ -99,5 +104,5 @@ window.dapper = (() => {
     return `${Math.round(100 * Math.min(1, Math.max(0, fraction || 0)))} %`;
   }
 
-  return { request, detail, researcher, download, duration, num, percent };
+  return { request, detail, researcher, file, download, duration, num, percent };
 })();

@@ -25,23 +25,10 @@
     return names.map((n) => `${n} ${dapper.num(features[n], 2)}`).join(", ");
   }
 
-  function renderOverview(e) {
-    $("exp-name").textContent = e.name || `Experiment ${e.id}`;
-    $("exp-status").textContent = e.status;
-    $("exp-status").className = `status ${e.status}`;
-    const m = e.metrics;
-    const facts = {
-      task: e.task,
-      method: e.method,
-      annotator: e.annotator === "human" ? "human" : `${e.annotator} (threshold ${e.threshold})`,
-      preset: e.preset,
-      seed: e.seed,
-      labels: `${m.labels} of ${e.max_queries} (${m.pending} waiting)`,
-      iterations: m.iterations,
-      "d_pref (latest / min)": `${dapper.num(m.d_pref)} / ${dapper.num(m.min_d_pref)}`,
-      "discrimination rate": dapper.num(m.discriminable_rate, 2),
-    };
-    $("facts").replaceChildren(
+  const isStudy = (e) => e.config.kind === "study";
+
+  function showFacts(list, facts) {
+    list.replaceChildren(
       ...Object.entries(facts).flatMap(([k, v]) => {
         const dt = document.createElement("dt");
         const dd = document.createElement("dd");
@@ -50,6 +37,26 @@
         return [dt, dd];
       }),
     );
+  }
+
+  function renderOverview(e) {
+    $("exp-name").textContent = e.name || `Experiment ${e.id}`;
+    $("exp-status").textContent = e.status;
+    $("exp-status").className = `status ${e.status}`;
+    const m = e.metrics;
+    const annotator = e.annotator === "human" ? "human" : `${e.annotator} (threshold ${e.threshold})`;
+    const source = e.config.threshold_source ? ` from ${e.config.threshold_source}` : "";
+    const labels = `${m.labels} of ${e.max_queries} (${m.pending} waiting)`;
+    const facts = isStudy(e)
+      ? { kind: "study", task: e.task, grid: e.config.study_grid, pairs: e.config.study_pairs, annotator,
+          "labels per pair": e.config.labels_per_query, preset: e.preset, seed: e.seed,
+          labels: `${m.labels} of ${e.max_queries * e.config.labels_per_query} (${m.pending} pairs waiting)` }
+      : { task: e.task, method: e.method, annotator: annotator + source, preset: e.preset, seed: e.seed, labels,
+          iterations: m.iterations, "d_pref (latest / min)": `${dapper.num(m.d_pref)} / ${dapper.num(m.min_d_pref)}`,
+          "discrimination rate": dapper.num(m.discriminable_rate, 2) };
+    showFacts($("facts"), facts);
+    $("study").hidden = !isStudy(e);
+    for (const section of document.querySelectorAll(".loop-only")) section.hidden = isStudy(e);
     $("exp-phase").textContent = e.phase || "—";
     $("exp-percent").textContent = dapper.percent(e.progress);
     $("exp-fill").style.width = dapper.percent(e.progress).replace(" ", "");
@@ -103,11 +110,12 @@
       y: { label: `${b} [${fb.unit}]`, min: fb.low, max: fb.high },
       series: [
         { name: "seed", color: "#888", kind: "cross", points: policies.filter((p) => p.kind === "seed").map((p) => point(p)) },
+        { name: "grid", color: "#888", kind: "cross", points: policies.filter((p) => p.kind === "grid").map((p) => point(p)) },
         { name: "reference", color: "#c0392b", kind: "cross",
           points: policies.filter((p) => p.kind === "reference").map((p) => point(p)) },
         { name: "learned", color: plots.ramp(1), kind: "dots",
           points: policies.filter((p) => p.kind === "learned").map((p) => point(p, plots.ramp(p.iteration / last))) },
-      ],
+      ].filter((s) => (isStudy(experiment) ? ["grid", "reference"] : ["seed", "reference", "learned"]).includes(s.name)),
       vlines: [{ at: targets[a], label: "f*" }],
       hlines: [{ at: targets[b] }],
     });
@@ -205,6 +213,46 @@
     );
   }
 
+  /* A study's fit to every answer, each annotator's, and its figure (fitted by the server from the labels). */
+  async function drawStudy() {
+    const r = await dapper.researcher("GET", `${api}/study`);
+    const body = $("study-annotators").querySelector("tbody");
+    if (r.status !== 200) {
+      $("study-status").textContent = dapper.detail(r);
+      $("study-facts").replaceChildren();
+      $("study-figure").hidden = true;
+      body.replaceChildren();
+      return;
+    }
+    const fit = r.data;
+    const interval = (f) => (f.interval ? `${dapper.num(f.interval[0])}–${dapper.num(f.interval[1])}` : "—");
+    $("study-status").textContent = `Fitted to ${fit.answers} of ${fit.answers_asked} answers.`;
+    showFacts($("study-facts"), {
+      "threshold t": dapper.num(fit.threshold),
+      "95 % interval": interval(fit),
+      scale: dapper.num(fit.scale),
+      "wrong share above t": dapper.num(fit.wrong_share, 2),
+      "pairs answered": `${fit.pairs} of ${fit.pairs_asked}`,
+      "decided answers": `${fit.decided} of ${fit.answers}`,
+    });
+    body.replaceChildren(
+      ...Object.entries(fit.annotators).map(([name, f]) => {
+        const row = document.createElement("tr");
+        cell(row, name);
+        cell(row, f.threshold === null ? `— (${f.unfitted})` : dapper.num(f.threshold));
+        cell(row, interval(f));
+        cell(row, f.answers);
+        cell(row, f.decided);
+        cell(row, dapper.num(f.wrong_share, 2));
+        return row;
+      }),
+    );
+    const old = $("study-figure").src;
+    $("study-figure").src = URL.createObjectURL(await dapper.file(fit.figure_url));
+    $("study-figure").hidden = false;
+    if (old) URL.revokeObjectURL(old);
+  }
+
   function showError(err) {
     $("exp-error").textContent = err instanceof Error ? err.message : String(err);
   }
@@ -215,7 +263,11 @@
     return r.data;
   }
 
+  let refreshing = false; // one refresh at a time: a study's fit can take longer than the refresh interval
+
   async function refresh() {
+    if (refreshing) return;
+    refreshing = true;
     try {
       experiment = await get(api);
       $("exp-error").textContent = "";
@@ -234,9 +286,12 @@
       drawQueries(queries, names);
       drawPolicies(policies, names);
       drawAnnotators(annotators);
+      if (isStudy(experiment)) await drawStudy();
       seen = key;
     } catch (err) {
       showError(err);
+    } finally {
+      refreshing = false;
     }
   }
 

@@ -19,7 +19,8 @@
     $("experiments").querySelector("tbody").replaceChildren(
       ...r.data.map((e) => {
         const row = document.createElement("tr");
-        const texts = [e.id, e.name, e.task, e.method, e.annotator, e.status,
+        const method = e.config.kind === "study" ? "study" : e.method; // a study runs no method
+        const texts = [e.id, e.name, e.task, method, e.annotator, e.status,
           `${e.metrics.labels} / ${e.max_queries}`, dapper.num(e.metrics.min_d_pref)];
         for (const t of texts) row.insertCell().textContent = String(t);
         const links = row.insertCell();

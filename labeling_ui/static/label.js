@@ -256,19 +256,30 @@
   }
 
   /* ---- nothing to answer: the trainer's progress, live ---- */
+  /* A study trains nothing: it prepares its clips, then waits for everyone's answers. */
+  function runningText(state) {
+    if (state.kind !== "study") {
+      return ["Training the next policy", "Your answers so far are training a new robot policy; its clips come next."];
+    }
+    if (state.phase === "waiting for labels") {
+      return ["Nothing to answer now", "Thank you: the study waits for the others' answers; a pair that comes free " +
+        "appears here by itself."];
+    }
+    return ["Preparing the study", "The study's clips are being prepared; the first pair comes next."];
+  }
+
   function renderState(state) {
     const waiting = state.status === "running";
+    const [runningTitle, runningBody] = runningText(state);
     $("status-title").textContent = {
       created: "Not started yet",
-      running: "Training the next policy",
+      running: runningTitle,
       paused: "Paused",
       finished: "Finished: thank you!",
       stopped: "Stopped",
       failed: "Stopped with an error",
     }[state.status];
-    let text = waiting
-      ? "Your answers so far are training a new robot policy; its clips come next."
-      : `${state.status_text[0].toUpperCase()}${state.status_text.slice(1)}.`;
+    let text = waiting ? runningBody : `${state.status_text[0].toUpperCase()}${state.status_text.slice(1)}.`;
     if (state.status === "created" || state.status === "paused") text += " This page goes on by itself.";
     $("status-text").textContent = text;
     $("waiting").hidden = !waiting;

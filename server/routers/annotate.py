@@ -235,6 +235,7 @@ def annotation_state(
         "max_queries": experiment.max_queries,
         "max_labels": max_labels(experiment),
         "instructions": experiment.instructions or "",
+        "kind": experiment.config.get("kind", "loop"),
     }
 
 

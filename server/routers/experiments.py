@@ -17,6 +17,7 @@ from starlette.background import BackgroundTask
 
 from server.deps import DatabaseDep, ExperimentId, PolicyId, Researcher, SessionDep, SettingsDep, get_experiment
 from server.live import EVENT_STREAM, event_stream, progress_payload
+from server.routers import study
 from server.routers.media import media_url
 from server.schemas import (
     AnnotatorsOut,
@@ -43,6 +44,8 @@ from trainer.store.models import (
     QueryRow,
     experiment_row,
 )
+from trainer.study.analysis import NoFit
+from trainer.study.threshold import resolve_threshold
 
 router = APIRouter(prefix="/api/v1/experiments", tags=["experiments"], dependencies=[Researcher])
 
@@ -83,8 +86,13 @@ def _out(session, experiment: ExperimentRow) -> ExperimentOut:
 
 @router.post("", status_code=201, response_model=ExperimentOut)
 def create_experiment(body: ExperimentCreate, session: SessionDep) -> ExperimentOut:
+    """A new experiment; a threshold ``study:ID`` takes that study experiment's fitted threshold (409 while it has
+    no fit yet), and the config records it as ``threshold_source``."""
     try:
-        cfg = body.config()
+        threshold, source = resolve_threshold(body.threshold, session=session, folders=False)
+        cfg = body.config(threshold=threshold, threshold_source=source)
+    except NoFit as err:
+        raise HTTPException(409, str(err)) from None
     except ValueError as err:
         raise HTTPException(422, str(err)) from None
     experiment = experiment_row(cfg, name=body.name, access_code=body.access_code, instructions=body.instructions)
@@ -322,3 +330,6 @@ def pick_reference(experiment_id: ExperimentId, policy_id: PolicyId, session: Se
     if clip is None:
         raise HTTPException(409, f"policy {policy.key} has no rendered clip yet; pick one that was in a query")
     return _set_reference(session, experiment_id, clip.path, policy_id)
+
+
+router.include_router(study.router)

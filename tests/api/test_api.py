@@ -93,8 +93,11 @@ SETTINGS = {
     "standardise_diversity": True,
     "init_spread": 0.25,
     "ppo_iterations": 3,
+    "study_grid": "3x2",
+    "study_pairs": 8,
 }
-"""A value other than the default for every setting the API and the form offer."""
+"""A value other than the default for every setting the API and the form offer, but ``kind``: a study refuses some
+of these and sets others (tests/api/test_study_api.py and the browser test create studies)."""
 
 
 def _cli_flags(settings: dict) -> list[str]:
@@ -114,11 +117,11 @@ def test_every_setting_is_settable_from_the_api_the_form_and_the_command_line(cl
 
     # One list: the request schema and the form offer the API's settings; `dapper run` and `dapper up` take them
     # as flags (`up` answers by a person or by --simulated THRESHOLD instead of --annotator and --threshold).
-    assert set(SETTINGS) == {opt.name for opt in API_OPTIONS}
+    assert {*SETTINGS, "kind"} == {opt.name for opt in API_OPTIONS}
     schema = client.get("/openapi.json").json()["components"]["schemas"]["ExperimentCreate"]["properties"]
-    assert set(schema) == {*SETTINGS, "name", "access_code", "instructions"}
+    assert set(schema) == {*SETTINGS, "kind", "name", "access_code", "instructions"}
     form = client.get("/experiments/new").text
-    assert all(f'name="{name}"' in form for name in SETTINGS)
+    assert all(f'name="{name}"' in form for name in (*SETTINGS, "kind"))
 
     made = create(client, **SETTINGS)
     assert {k: made["config"][k] for k in SETTINGS} == SETTINGS

@@ -1,11 +1,17 @@
-"""The worker's own behaviour on real SQLite files migrated by Alembic: claims, progress, mirroring, the annotator.
+"""The worker's own behaviour on real SQLite files migrated by Alembic: claims, progress, mirroring, the annotator,
+a study experiment.
 
-Nothing here trains a policy: archives hold seed policies with short real rollouts, as the loop leaves them.
+Nothing here trains a policy: archives hold seed policies with short real rollouts, as the loop leaves them, and
+a study's grid policies hold fixed gait commands.
 """
 
 from __future__ import annotations
 
+import json
+import os
 import re
+import subprocess
+import sys
 import threading
 import time
 from dataclasses import dataclass, field
@@ -39,6 +45,7 @@ from trainer.store.models import (
     utcnow,
 )
 from trainer.store.settings import Settings
+from trainer.study.stored import stored_pairs
 from trainer.worker import Interrupted, Worker
 from trainer.worker.annotator import PlatformAnnotator
 from trainer.worker.claims import HEARTBEAT_TIMEOUT, Heartbeat, claim, others_need_a_worker, release
@@ -323,3 +330,62 @@ def test_an_existing_reference_clip_is_kept(db, tmp_path):
     ensure_reference(db, files, cfg, ProgressReporter(db, eid))
     assert experiment(db, eid).phase == ""  # nothing trained, nothing reported
     assert not files.folder.exists()
+
+
+def test_a_study_is_measured_rendered_and_asked_and_resumes_after_a_kill_during_its_grid(db, database_url, tmp_path):
+    """A study experiment (tiny preset, 3x2 grid, scripted answers) by real workers: the first is killed (SIGKILL)
+    while it measures the grid; the next, with the same id, measures only the cells left, renders one clip per
+    grid policy and the reference at f*, asks every pair and is done when every pair has its label."""
+    eid = new_experiment(db, kind="study", annotator="simulated", threshold=0.15, study_grid="3x2", study_pairs=6)
+    settings = Settings(data_dir=tmp_path, database_url=database_url)
+    files = MediaLayout(settings.media.resolve()).experiment(eid)
+    grid_file = files.run_dir / "grid.json"
+
+    def measured() -> list[dict]:
+        return json.loads(grid_file.read_text())["policies"] if grid_file.exists() else []
+
+    env = {**os.environ, "DAPPER_DATA_DIR": str(tmp_path), "DAPPER_DATABASE_URL": database_url}
+    first = subprocess.Popen(
+        [sys.executable, "-m", "trainer.cli", "worker"],
+        env=env | {"DAPPER_WORKER_ID": "w", "DAPPER_WORKER_THREADS": "1"},
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        deadline = time.monotonic() + 180
+        while not measured() and time.monotonic() < deadline and first.poll() is None:
+            time.sleep(0.02)
+    finally:
+        first.kill()  # SIGKILL: nothing of the worker runs after it, as when its host goes
+        first.wait()
+    before = measured()
+    assert 1 <= len(before) < 6, f"the kill came at {len(before)} of 6 cells"
+    assert experiment(db, eid).phase == Phase.EVALUATION
+    # Stamp the measured cells: a worker that resumes keeps them, one that started over would measure them again.
+    stored = json.loads(grid_file.read_text())
+    grid_file.write_text(json.dumps(stored | {"policies": [p | {"constraint_satisfaction": -1.0} for p in before]}))
+
+    Worker(settings, worker_id="w").run_forever(once=True)
+    row = experiment(db, eid)
+    assert (row.status, row.phase, row.message) == ("finished", Phase.FINISHED, None)
+    after = measured()
+    assert [p["policy_id"] for p in after] == ["r0c0", "r0c1", "r1c0", "r1c1", "r2c0", "r2c1"]
+    assert [p["constraint_satisfaction"] == -1.0 for p in after] == [k < len(before) for k in range(6)]
+    with db.session() as s:
+        policies = {p.key: p for p in s.scalars(select(PolicyRow).where(PolicyRow.experiment_id == eid))}
+        assert {k: (p.kind, p.d_pref) for k, p in policies.items() if k != "reference"} == {
+            p["policy_id"]: ("grid", p["d_pref"]) for p in after
+        }
+        assert policies["reference"].features["body_height"] == pytest.approx(45.0, abs=2.0)  # f* of posture
+        clips = s.execute(select(ClipRow.kind, ClipRow.policy_id, ClipRow.episode, ClipRow.path)).all()
+        pairs = stored_pairs(s, eid)
+    assert sorted(c.kind for c in clips) == ["candidate"] * 6 + ["reference"]  # one clip per grid policy
+    assert {c.policy_id for c in clips if c.kind == "candidate"} == {
+        p.id for k, p in policies.items() if k != "reference"
+    }
+    assert all(settings.media.joinpath(c.path).stat().st_size > 0 for c in clips)
+    assert len(pairs) == 6 and len({frozenset((p.policy_x, p.policy_i)) for p in pairs}) == 6
+    for pair in pairs:  # answered through leases and labels, by Eq. d at 0.15
+        (answer,) = pair.answers
+        assert answer.annotator == "simulated-0.15"
+        assert answer.y == (0.5 if pair.d_disc <= 0.15 else 1.0 if pair.d_pref_x < pair.d_pref_i else 0.0)

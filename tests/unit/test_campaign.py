@@ -80,6 +80,7 @@ def test_the_papers_campaign_expands_to_its_runs_each_once():
             "entries 'a' and 'b' both name run posture_tiny/baseline_medium_s0 but with max_queries 10 and 20",
         ),
         ('[[entry]]\nname = "a b"', "entry 1 needs a name"),
+        ('[[entry]]\nname = "x"\nkind = "study"', "entry 'x': kind study: a campaign runs the loop"),
         # The file's 13th line: out, a blank line, the 7 of [defaults], a blank line, then these.
         ("[[entry]]\nname = 'x'\nmethod = dapper", "is not valid TOML: Invalid value (at line 13, column 10)"),
     ],
@@ -142,8 +143,8 @@ def test_status_of_a_half_done_campaign_then_run_resumes_it_and_leaves_other_cod
 
 
 def test_the_report_comes_from_logs_alone_without_the_training_stack(tmp_path):
-    # The committed runs of docs/results/ties (four DAPPER seeds, two baseline seeds), laid out as a campaign's.
-    entry = '[[entry]]\nname = "ex1"\nmethods = ["dapper", "baseline"]\nseeds = [0, 1, 2, 3]\n'
+    # The committed runs of docs/results/ties (four seeds of each method), laid out as a campaign's; seed 4 has none.
+    entry = '[[entry]]\nname = "ex1"\nmethods = ["dapper", "baseline"]\nseeds = [0, 1, 2, 3, 4]\n'
     path = write_campaign(tmp_path, entry, defaults="")
     campaign = load_campaign(path)
     code = code_version()
@@ -168,14 +169,14 @@ def test_the_report_comes_from_logs_alone_without_the_training_stack(tmp_path):
         assert (report / "ex1" / f"{figure}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     # The numbers docs/results/README.md gives for these runs; the simulated annotator is never wrong.
     table = (report / "results.md").read_text()
-    assert f"6 of 8 runs (4 finished), code version {code}" in table  # the baselines stopped at 200 of 500 labels
+    assert f"8 of 10 runs (5 finished), code version {code}" in table  # three baselines stopped at 200 of 500 labels
     rows = [line.split(" | ")[2:] for line in table.splitlines() if line.startswith("| ex1 | posture |")]
     assert rows == [
-        ["baseline", "medium", "2", "0/2", "≥ 200 ± 0", "0.00 ± 0.00", "0.170 ± 0.096", "– |"],
+        ["baseline", "medium", "4", "1/4", "≥ 190 ± 17", "0.00 ± 0.00", "0.105 ± 0.096", "1.00 ± 0.00 |"],
         ["dapper", "medium", "4", "4/4", "88 ± 51", "0.61 ± 0.07", "0.016 ± 0.004", "1.00 ± 0.00 |"],
     ]
-    assert "- posture/baseline_medium_s3: no finished iteration" in table
-    assert "skipped posture/baseline_medium_s2: no finished iteration" in listing
+    assert "- posture/baseline_medium_s4: no finished iteration" in table
+    assert "skipped posture/baseline_medium_s4: no finished iteration" in listing
     assert any("ex1/reward_landscape.png: " in line and "trajectory banks" in line for line in listing)
 
 

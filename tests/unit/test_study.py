@@ -8,12 +8,16 @@ import math
 import numpy as np
 import pytest
 
-from trainer.cli import main
+from trainer.annotators import parse_threshold
+from trainer.cli import build_parser, experiment_config, main
 from trainer.features.tasks import get_task
+from trainer.loop.sweep import sweep_specs
 from trainer.study.analysis import Observations, analyse, fit_logistic, wrong_share
 from trainer.study.answering import answer_pairs, make_annotators
 from trainer.study.design import choose_pairs
 from trainer.study.records import Answer, GridPolicy, StudyPair, policy_error
+from trainer.study.study import StudyConfig, summarise, write_study
+from trainer.study.threshold import sweep_levels
 
 POSTURE = get_task("posture")
 
@@ -132,9 +136,13 @@ def test_the_command_measures_answers_and_reports(tmp_path, capsys):
     assert stored["config"]["grid"] == [3, 3] and stored["reference"] == {"body_height": 45.0, "body_incline": 0.0}
     assert len(stored["grid"]) == 9 and len(stored["pairs"]) == 12
     heights = sorted({p["command"]["body_height"] for p in stored["grid"]})
-    assert heights == [45.0, 52.5, 60.0]
-    for row in stored["grid"]:  # f(pi) was measured: the controller reaches near what each cell commands
-        assert row["features"]["body_height"] == pytest.approx(row["command"]["body_height"], abs=2.0)
+    assert heights == [35.0, 47.5, 60.0]
+    # f(pi) was measured: the trunk goes where each cell commands (the tiny preset's short episodes end a crouch
+    # a few centimetres short), in the commands' order.
+    by_command = sorted(stored["grid"], key=lambda row: row["command"]["body_height"])
+    achieved = [row["features"]["body_height"] for row in by_command]
+    assert all(abs(row["features"]["body_height"] - row["command"]["body_height"]) < 5.0 for row in by_command)
+    assert np.mean(achieved[:3]) < np.mean(achieved[3:6]) < np.mean(achieved[6:])
     for row in stored["pairs"]:
         (answer,) = row["answers"]
         assert answer["annotator"] == "simulated" and answer["response_time_s"] is None
@@ -192,3 +200,58 @@ def test_a_report_needs_a_study(tmp_path, capsys):
 def test_d_pref_of_the_records_is_eq_d_pref():
     # 25 cm, 10 deg: normalised errors 0.5 and 0.5 -> (0.5 + 0.5) / sqrt(2).
     assert policy_error({"body_height": 25.0, "body_incline": 10.0}, POSTURE) == pytest.approx(1 / math.sqrt(2))
+
+
+def headless_study(out, threshold: float) -> dict:
+    """A study folder as `dapper study discriminability` leaves it (made-up grid: no rollouts); its record."""
+    cfg = StudyConfig.checked("posture", "5x8", 60, "simulated", threshold, 0.0, 1, 0, "tiny", 50)
+    pairs = choose_pairs(synthetic_grid(), 60, seed=0)
+    answer_pairs(pairs, make_annotators("simulated", POSTURE, threshold, 0.0, 1, 0))
+    return write_study(out, cfg, synthetic_grid(), pairs)
+
+
+def test_an_experiment_and_a_sweep_take_a_study_folders_threshold(tmp_path):
+    fitted = summarise(headless_study(tmp_path / "study", 0.3), tmp_path / "study")["threshold"]
+    assert fitted == pytest.approx(0.3, abs=0.02)
+    reference = f"study:{tmp_path / 'study'}"
+    args = build_parser()[0].parse_args(["run", "--out", str(tmp_path / "run"), "--threshold", reference])
+    cfg = experiment_config(args)
+    assert (cfg.threshold, cfg.threshold_source) == (fitted, reference)
+    plain = experiment_config(
+        build_parser()[0].parse_args(["run", "--out", str(tmp_path / "run"), "--threshold", "small"])
+    )
+    assert (plain.threshold, plain.threshold_source) == (0.2, None)
+
+    # A sweep's study:DIR is three runs in the paper's proportions 0.2 : 0.3 : 0.4 around the fit.
+    levels = sweep_levels(reference) + sweep_levels("large")
+    specs = sweep_specs(
+        experiment_config(build_parser()[0].parse_args(["sweep", "--out", "x"])), ["dapper"], levels, [0], tmp_path
+    )
+    assert [(s.cfg.threshold, s.cfg.threshold_source) for s in specs] == [
+        (round(fitted * 2 / 3, 4), f"{reference} x 2/3"),
+        (fitted, reference),
+        (round(fitted * 4 / 3, 4), f"{reference} x 4/3"),
+        (0.4, None),
+    ]
+    assert specs[1].out == str(tmp_path / f"dapper_{fitted:g}_s0")
+
+
+def test_a_study_without_a_fit_or_a_folder_without_a_study_is_a_clear_error(tmp_path, capsys):
+    headless_study(tmp_path / "study", 1.0)  # every pair undecided
+    for reference, message in (
+        (tmp_path / "study", f"threshold study:{tmp_path / 'study'}: the study has no fit yet: no answer was decided"),
+        (tmp_path / "none", f"threshold study:{tmp_path / 'none'}: {tmp_path / 'none'} has no study.json"),
+    ):
+        assert main(["run", "--out", str(tmp_path / "run"), "--threshold", f"study:{reference}"]) == 2
+        assert capsys.readouterr().err.startswith(f"dapper: error: {message}")
+    assert main(["sweep", "--out", str(tmp_path / "runs"), "--thresholds", f"small,study:{tmp_path / 'none'}"]) == 2
+    assert "has no study.json" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists() and not (tmp_path / "runs").exists()
+    with pytest.raises(ValueError, match="names a study, whose fit is read when an experiment is created"):
+        parse_threshold("study:3")
+
+
+def test_the_loops_commands_refuse_a_study(tmp_path, capsys):
+    assert main(["run", "--out", str(tmp_path / "run"), "--kind", "study", "--preset", "tiny"]) == 2
+    assert "kind study runs on the platform" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()

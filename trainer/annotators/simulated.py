@@ -14,12 +14,20 @@ from trainer.features.tasks import FEATURE_HIGH, FEATURE_LOW, Task
 
 THRESHOLDS = {"small": 0.2, "medium": 0.3, "large": 0.4}
 """d_disc levels from the paper's human study."""
+STUDY_PREFIX = "study:"
+"""A threshold ``study:ID`` or ``study:DIR`` is a study's fitted one (``trainer.study.threshold``)."""
 
 
 def parse_threshold(value: str | float) -> float:
-    """A named level (small / medium / large) or a non-negative number; anything else is a ValueError."""
+    """A named level (small / medium / large) or a number in [0, 1]; anything else is a ValueError (a study's
+    threshold, ``study:...``, is resolved to its number before it gets here)."""
     if isinstance(value, int | float):
         number = float(value)
+    elif value.strip().lower().startswith(STUDY_PREFIX):
+        raise ValueError(
+            f"threshold {value.strip()!r} names a study, whose fit is read when an experiment is created (REST API, "
+            "form, dapper run, up and sweep); give its number here"
+        )
     elif value.strip().lower() in THRESHOLDS:
         return THRESHOLDS[value.strip().lower()]
     else:

@@ -151,7 +151,12 @@ def _entry(
     for combination in itertools.product(*given.values()):
         settings = dict(zip(given, combination, strict=True))
         try:
-            configs.append(ExperimentConfig(**settings).validated())
+            cfg = ExperimentConfig(**settings).validated()
+            if cfg.kind != "loop":
+                raise ValueError(
+                    f"kind {cfg.kind}: a campaign runs the loop; a study runs as dapper study discriminability"
+                )
+            configs.append(cfg)
         except ValueError as err:
             listed = ", ".join(f"{k}={v!r}" for k, v in settings.items() if len(given[k]) > 1)
             raise ValueError(f"{where}{f' ({listed})' if listed else ''}: {err}") from None

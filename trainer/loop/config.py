@@ -15,10 +15,12 @@ from trainer.annotators import AGGREGATIONS, ANNOTATOR_KINDS, Query, parse_thres
 from trainer.features.extractor import d_pref, policy_features
 from trainer.features.tasks import TASKS, Task, custom_task, get_task, named
 from trainer.loop.methods import METHODS, Method, get_method
-from trainer.loop.options import BASIC, RUN, option, options_of
+from trainer.loop.options import BASIC, RECORDED, RUN, option, options_of
 from trainer.loop.tracking import LOGGERS
 from trainer.preference.commands import SEED_DESIGNS
-from trainer.rl.config import PRESETS, get_preset
+from trainer.rl.config import PRESETS, TrainingConfig, get_preset
+from trainer.study.design import MIN_PAIRS
+from trainer.study.settings import KINDS, study_settings
 
 SEED_MAX = 2**31 - 1
 """Seeds are 31-bit: every draw's seed is derived from the run's (``run_seed``), and the database stores it."""
@@ -29,6 +31,9 @@ class ExperimentConfig:
     """One run of a method: every setting a user can give on the command line, through the REST API or in the
     form (``OPTIONS``, derived from these fields)."""
 
+    kind: str = option(
+        "loop", "the DAPPER loop, or the query study that fits d_disc (docs/study.md)", choices=KINDS, group=BASIC
+    )
     method: str = option(
         "dapper", "the method (the paper's, a baseline or an ablation)", choices=tuple(METHODS), group=BASIC
     )
@@ -55,9 +60,13 @@ class ExperimentConfig:
     )
     threshold: float = option(
         0.3,
-        "d_disc of the scripted annotators: small (0.2), medium (0.3), large (0.4) or a number in [0, 1]",
+        "d_disc of the scripted annotators: small (0.2), medium (0.3), large (0.4), a number in [0, 1], or a "
+        "study's fit, study:ID (an experiment) or study:DIR (a folder of dapper study)",
         kind="threshold",
         group=BASIC,
+    )
+    threshold_source: str | None = option(
+        None, "the study the threshold was fitted by", none_means="given as a number", group=RECORDED
     )
     preset: str = option("fast", "training preset (tiny is for tests)", choices=tuple(PRESETS), group=BASIC)
     seed: int = option(0, "the run's seed; every draw derives from it", minimum=0, maximum=SEED_MAX, group=BASIC)
@@ -70,6 +79,10 @@ class ExperimentConfig:
         "majority", "several labels as one: the most given (a tie: can't decide) or mean y", choices=AGGREGATIONS
     )
     check_share: float = option(0.0, "each batch's share of check queries (known answers)", minimum=0.0, maximum=0.5)
+    study_grid: str = option("5x5", "study: ROWSxCOLUMNS values of the task's two features", group=BASIC)
+    study_pairs: int = option(
+        60, "study: pairs to ask, spread over d_disc", minimum=MIN_PAIRS, maximum=10_000, group=BASIC
+    )
     alpha: float = option(
         5.0, "query-sampling temperature (the paper's 1e-3 samples uniformly)", minimum=0.0, maximum=1000.0
     )
@@ -193,20 +206,9 @@ class ExperimentConfig:
         self.task_spec  # noqa: B018 (the check: an unknown task, or bad targets, raises)
         if self.labels_per_query > 1 and self.annotator != "human":
             raise ValueError("labels_per_query above 1 needs people to answer: use annotator human")
-        training = get_preset(self.preset)
-        seeds = self.seed_policies
-        if seeds is None:
-            seeds = 10 if training.action_space == "gait" else 0
-        if seeds and training.action_space != "gait":
-            raise ValueError("seed_policies needs the gait action space (they are fixed gait commands); use 0")
-        seed_queries = self.seed_queries
-        if seed_queries is None:
-            seed_queries = _default_seed_queries(self.method, seeds, self.queries_per_iteration)
-        elif seed_queries > seeds * (seeds - 1) // 2 and get_method(self.method).policy_to_policy:
-            raise ValueError(
-                f"seed_queries {seed_queries} exceeds the {seeds * (seeds - 1) // 2} pairs of {seeds} seeds"
-            )
-        return replace(self, threshold=threshold, seed_policies=seeds, seed_queries=seed_queries)
+        if self.kind == "study":
+            return replace(self, threshold=threshold, **study_settings(self))
+        return replace(self, threshold=threshold, **_resolved_seeds(self, get_preset(self.preset)))
 
     @property
     def task_spec(self) -> Task:
@@ -226,6 +228,22 @@ class ExperimentConfig:
 
 OPTIONS = options_of(ExperimentConfig)
 """Every setting of an experiment, in the order the command line's help, the REST schema and the form list them."""
+
+
+def _resolved_seeds(cfg: ExperimentConfig, training: TrainingConfig) -> dict[str, int]:
+    """``seed_policies`` and ``seed_queries`` with their defaults resolved (they depend on the preset and the
+    method); a ValueError for a number the preset or the seeds cannot give."""
+    seeds = cfg.seed_policies
+    if seeds is None:
+        seeds = 10 if training.action_space == "gait" else 0
+    if seeds and training.action_space != "gait":
+        raise ValueError("seed_policies needs the gait action space (they are fixed gait commands); use 0")
+    seed_queries = cfg.seed_queries
+    if seed_queries is None:
+        seed_queries = _default_seed_queries(cfg.method, seeds, cfg.queries_per_iteration)
+    elif seed_queries > seeds * (seeds - 1) // 2 and get_method(cfg.method).policy_to_policy:
+        raise ValueError(f"seed_queries {seed_queries} exceeds the {seeds * (seeds - 1) // 2} pairs of {seeds} seeds")
+    return {"seed_policies": seeds, "seed_queries": seed_queries}
 
 
 def _default_seed_queries(method: str, seed_policies: int, queries_per_iteration: int) -> int:

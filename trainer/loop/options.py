@@ -11,9 +11,10 @@ from typing import Any, get_type_hints
 BASIC = "basic"
 ADVANCED = "advanced"
 RUN = "run"
-"""Groups: what most experiments set, the method's hyper-parameters, and how one run uses the machine it runs on
+RECORDED = "recorded"
+"""Groups: what most experiments set, the method's hyper-parameters, how one run uses the machine it runs on
 (threads, polling), which the worker decides for the experiments it serves, so the REST API and the form do not
-offer them."""
+offer them, and what dapper records itself (where a resolved value came from), which nothing offers."""
 
 
 @dataclass(frozen=True)

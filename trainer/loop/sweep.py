@@ -27,8 +27,13 @@ class RunSpec:
     out: str
 
 
+Threshold = float | str | tuple[float | str, str | None]
+"""A sweep's threshold: a number or a named level, or (number, ``threshold_source``) for one a study gave
+(``trainer.study.threshold.sweep_levels``)."""
+
+
 def sweep_specs(
-    base: ExperimentConfig, methods: Iterable[str], thresholds: Iterable[float], seeds: Iterable[int], root: Path
+    base: ExperimentConfig, methods: Iterable[str], thresholds: Iterable[Threshold], seeds: Iterable[int], root: Path
 ) -> list[RunSpec]:
     """One run per combination, each in ``root/<method>_<threshold>_s<seed>`` (then ``_<field><value>`` for each
     hyper-parameter off its default, e.g. ``_beta0.9``); every config is validated first.
@@ -36,11 +41,13 @@ def sweep_specs(
     Seeds vary slowest, so a sweep cut short has every method and threshold at its first seeds.
     """
     specs = []
-    methods, thresholds = list(methods), list(thresholds)
+    methods = list(methods)
+    levels = [t if isinstance(t, tuple) else (t, None) for t in thresholds]
     for seed in seeds:
-        for threshold in thresholds:
+        for threshold, source in levels:
             for method in methods:
-                cfg = replace(base, method=method, threshold=threshold, seed=seed).validated()
+                cfg = replace(base, method=method, threshold=threshold, threshold_source=source, seed=seed)
+                cfg = cfg.validated()
                 name = "_".join(
                     [method, threshold_label(cfg.threshold), f"s{seed}"]
                     + [

@@ -1,5 +1,6 @@
 """An experiment's policy by the ids the REST API lists, for the command-line tools that open the database
-themselves (``dapper view``, ``dapper export``); their bad ids are ValueErrors that list what exists."""
+themselves (``dapper view``, ``dapper export``, ``dapper study report ID``); their bad ids are ValueErrors that
+list what exists."""
 
 from __future__ import annotations
 
@@ -28,13 +29,18 @@ class PolicyRecord:
     checkpoint: Path
 
 
+def existing_database(settings: Settings) -> Database:
+    """The database of ``settings``, for a command that reads what is there; a ValueError for a SQLite file that
+    does not exist (opening it would create and migrate an empty one where the user mistyped the folder)."""
+    if settings.url.startswith("sqlite:///") and not Path(settings.url.removeprefix("sqlite:///")).exists():
+        raise ValueError(f"no database at {settings.url} (set DAPPER_DATA_DIR or DAPPER_DATABASE_URL)")
+    return Database(settings.url)
+
+
 def find_policy(settings: Settings, experiment_id: int, policy_id: int) -> PolicyRecord:
     """The policy ``policy_id`` of experiment ``experiment_id``; a ValueError for a missing database, an unknown
     experiment or a policy that is not the experiment's (listing its policies)."""
-    if settings.url.startswith("sqlite:///") and not Path(settings.url.removeprefix("sqlite:///")).exists():
-        # Opening it would create (and migrate) an empty database where the user mistyped the folder.
-        raise ValueError(f"no database at {settings.url} (set DAPPER_DATA_DIR or DAPPER_DATABASE_URL)")
-    db = Database(settings.url)
+    db = existing_database(settings)
     try:
         with db.session() as s:
             experiment = s.get(ExperimentRow, experiment_id)

@@ -39,6 +39,8 @@ class ExperimentMedia:
         self.reference_clip = self.folder / "reference.webm"
         self.reference_upload = self.folder / "reference_upload.webm"
         """A reference clip the researcher uploaded instead of the trained one."""
+        self.study_dir = self.folder / "study"
+        """A study experiment's report and figure, as last fitted from its labels (``trainer.study.stored``)."""
 
     def checkpoint(self, key: str) -> Path:
         return self.policies_dir / f"{key}.pt"

@@ -26,8 +26,14 @@ MIN_SCALE = 1e-3
 """The sharpest change of the decided share the fit resolves, in d_disc units (a tenth of a bin of a 100-pair
 study over d_disc 0-1)."""
 LEVEL = 0.95
+DIGITS = 4
+"""Decimals of the summary's numbers."""
 BOOTSTRAP_STREAM = 13
 """Keeps the bootstrap's random numbers apart from the pair draw's and the annotators' under one --seed."""
+
+
+class NoFit(ValueError):
+    """The answers place no curve: there are none yet, or all are of one kind (decided, or not)."""
 
 
 @dataclass(frozen=True)
@@ -49,7 +55,7 @@ def fit_logistic(d_disc: np.ndarray, decided: np.ndarray, weights: np.ndarray | 
     observed = y[w > 0]
     if observed.size == 0 or observed.min() == observed.max():
         share = "every" if observed.size and observed[0] == 1.0 else "no"
-        raise ValueError(
+        raise NoFit(
             f"{share} answer was decided, so the answers place no threshold; the pairs' d_disc "
             f"({d.min():.3f}-{d.max():.3f}) must reach on both sides of it"
         )
@@ -170,10 +176,10 @@ class StudyFit:
 
     def summary(self) -> dict:
         return {
-            "threshold": round(self.curve.threshold, 4),
-            "scale": round(self.curve.scale, 4),
-            "interval": None if self.interval is None else [round(v, 4) for v in self.interval],
-            "wrong_share": None if self.wrong_share is None else round(self.wrong_share, 4),
+            "threshold": round(self.curve.threshold, DIGITS),
+            "scale": round(self.curve.scale, DIGITS),
+            "interval": None if self.interval is None else [round(v, DIGITS) for v in self.interval],
+            "wrong_share": None if self.wrong_share is None else round(self.wrong_share, DIGITS),
             "pairs": self.pairs,
             "answers": self.answers,
             "decided": self.decided,
@@ -184,7 +190,7 @@ def fit_study(pairs: Sequence[StudyPair], resamples: int, seed: int, annotator: 
     """The fit to every answer (``annotator`` None) or to one annotator's."""
     obs = Observations.of(pairs, annotator)
     if obs.d_disc.size == 0:
-        raise ValueError("the study has no answers to fit" + (f" from {annotator!r}" if annotator else ""))
+        raise NoFit("the study has no answers to fit" + (f" from {annotator!r}" if annotator else ""))
     curve = fit_logistic(obs.d_disc, obs.decided)
     return StudyFit(
         curve=curve,
@@ -194,6 +200,12 @@ def fit_study(pairs: Sequence[StudyPair], resamples: int, seed: int, annotator: 
         answers=int(obs.d_disc.size),
         decided=int(obs.decided.sum()),
     )
+
+
+def fitted_threshold(pairs: Sequence[StudyPair]) -> float:
+    """The threshold of the fit to every answer, as the summary rounds it, without the bootstrap (what an
+    experiment takes from a study); ``NoFit`` saying why while the answers place none."""
+    return round(float(fit_study(pairs, resamples=0, seed=0).curve.threshold), DIGITS)
 
 
 def annotators(pairs: Sequence[StudyPair]) -> list[str]:

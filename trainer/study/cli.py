@@ -31,8 +31,12 @@ def add_study_parser(sub: argparse._SubParsersAction) -> None:
     run.add_argument("--preset", default="fast", help=f"rollout settings: {' or '.join(GRID_PRESETS)}")
     run.add_argument("--bootstrap", type=int, default=1000, help="resamples for the threshold's interval")
     run.add_argument("--out", type=Path, required=True, help="the study's folder (a rerun reuses its measured grid)")
-    shown = study_sub.add_parser("report", help="redraw the figure and print the fit from DIR/study.json")
-    shown.add_argument("dir", type=Path)
+    shown = study_sub.add_parser(
+        "report",
+        help="print the fit and draw the figure: of a study folder (DIR/study.json) or of a study experiment's "
+        "stored labels (its id, in the database DAPPER_DATABASE_URL or DAPPER_DATA_DIR names)",
+    )
+    shown.add_argument("target", metavar="ID_OR_DIR", help="a study experiment's id, or a study folder")
 
 
 def run_study_command(args: argparse.Namespace) -> None:
@@ -53,6 +57,25 @@ def run_study_command(args: argparse.Namespace) -> None:
             bootstrap=args.bootstrap,
         )
         result = run_discriminability(cfg, args.out)
+    elif args.target.isdigit():
+        result = stored_report(int(args.target))
     else:
-        result = report(args.dir)
+        result = report(Path(args.target))
     print(json.dumps(result, indent=2))
+
+
+def stored_report(experiment_id: int) -> dict:
+    """A study experiment's report from the configured database's labels (as ``GET .../study`` gives it), with
+    the path of its figure in the media folder."""
+    from trainer.store.lookup import existing_database
+    from trainer.store.media import MediaLayout
+    from trainer.store.settings import Settings
+    from trainer.study.stored import study_report
+
+    settings = Settings()
+    db = existing_database(settings)
+    try:
+        summary, figure = study_report(db, MediaLayout(settings.media.resolve()).experiment(experiment_id))
+    finally:
+        db.dispose()
+    return summary | {"figure": str(figure)}

@@ -27,14 +27,15 @@ def candidate_count(policies: int) -> int:
     return policies * (policies - 1) // 2
 
 
-def check_pair_count(pairs: int, policies: int) -> None:
-    """A ValueError naming --pairs when the grid cannot give that many distinct pairs."""
+def check_pair_count(pairs: int, policies: int, name: str = "--pairs", grid: str = "--grid") -> None:
+    """A ValueError naming the setting (``name``; ``grid`` the grid's) when the grid cannot give that many
+    distinct pairs."""
     if pairs < MIN_PAIRS:
-        raise ValueError(f"--pairs must be at least {MIN_PAIRS}, got {pairs}")
+        raise ValueError(f"{name} must be at least {MIN_PAIRS}, got {pairs}")
     if pairs > candidate_count(policies):
         raise ValueError(
-            f"--pairs {pairs} is more than the {candidate_count(policies)} distinct pairs of a grid of {policies} "
-            "policies; ask for fewer or use a larger --grid"
+            f"{name} {pairs} is more than the {candidate_count(policies)} distinct pairs of a grid of {policies} "
+            f"policies; ask for fewer or use a larger {grid}"
         )
 
 

@@ -24,8 +24,9 @@ def study_figure(
     d_max = max(p.d_disc for p in pairs)
     edges = np.linspace(0.0, d_max, BINS + 1)
     centres = 0.5 * (edges[:-1] + edges[1:])
-    shares = np.stack([binned(pairs, edges, name)["decided_share"] for name in per_annotator])
-    wrong = np.stack([binned(pairs, edges, name)["wrong_share"] for name in per_annotator])
+    names = list(per_annotator) or [None]  # no annotator's own fit: the bins of every answer together
+    shares = np.stack([binned(pairs, edges, name)["decided_share"] for name in names])
+    wrong = np.stack([binned(pairs, edges, name)["wrong_share"] for name in names])
     several = len(per_annotator) > 1
     fig = Figure(figsize=(10, 4), layout="constrained")
     ax_decided, ax_wrong = fig.subplots(1, 2)

@@ -1,11 +1,12 @@
 """The study's grid of commanded postures: its shape, its span and the command of each cell.
 
 The paper trained one policy per cell of a 5 x 5 grid around f* (29-61 cm, -8..8 deg). Here a cell is the gait
-controller holding one command (no training), so the grid can only span what the controller walks within the
-constraint budgets: ``dapper bench envelope`` (docs/benchmarks.md) finds it reaches 45.7-59.8 cm and
--2.2..5.0 deg from the commands 45-60 cm and -2.5..5 deg, which is the span used. f* of Posture (45 cm, 0 deg)
-lies at the low edge of height, so d_pref runs from about 0.01 to 0.44 and d_disc of a pair from 0 to about
-0.43, which covers the paper's thresholds 0.2-0.4.
+controller holding one command (no training), so the grid spans what the controller walks without falling:
+``dapper bench envelope`` (docs/benchmarks.md) holds commands of 35-60 cm and -7.5..7.5 deg at 36.9-59.8 cm and
+-7.2..7.4 deg with no falls. Posture's f* (45 cm, 0 deg) lies inside, as in the paper, and a pair's d_disc runs
+from 0 to about 0.5, past the paper's thresholds 0.2-0.4. The extremes walk outside the velocity budgets (a
+35 cm crouch in 22 % of episodes within them, -7.5 deg in 36 %): the study shows postures, and a grid kept within
+the budgets (45-60 cm, -2.5..5 deg) put f* on its edge and d_disc under 0.43, with few pairs above 0.3.
 """
 
 from __future__ import annotations
@@ -17,25 +18,25 @@ import numpy as np
 from trainer.features.tasks import Task
 
 GRID_SPAN: dict[str, tuple[float, float]] = {
-    "body_height": (45.0, 60.0),
-    "body_incline": (-2.5, 5.0),
+    "body_height": (35.0, 60.0),
+    "body_incline": (-7.5, 7.5),
     "gait_cycle_fl": (0.4, 0.5),
 }
-"""Commanded values (table units) that the controller walks within the budgets (docs/benchmarks.md)."""
+"""Commanded values (table units) that the controller walks without falling (docs/benchmarks.md)."""
 GRID_PRESETS = ("fast", "tiny")
 """Rollout presets whose action space is the gait command that a cell holds."""
 GRID_FEATURES = 2
 MIN_SIDE = 2
 
 
-def parse_grid(text: str) -> tuple[int, int]:
-    """ "RxC" (e.g. "5x5") as (rows, columns); a ValueError naming --grid otherwise."""
-    match = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", text)
+def parse_grid(text: str, name: str = "--grid") -> tuple[int, int]:
+    """ "RxC" (e.g. "5x5") as (rows, columns); a ValueError naming the setting (``name``) otherwise."""
+    match = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", str(text))
     if not match:
-        raise ValueError(f"--grid must be ROWSxCOLUMNS such as 5x5, got {text!r}")
+        raise ValueError(f"{name} must be ROWSxCOLUMNS such as 5x5, got {text!r}")
     rows, cols = int(match[1]), int(match[2])
     if min(rows, cols) < MIN_SIDE:
-        raise ValueError(f"--grid needs at least {MIN_SIDE} values per feature, got {text!r}")
+        raise ValueError(f"{name} needs at least {MIN_SIDE} values per feature, got {text!r}")
     return rows, cols
 
 

@@ -7,6 +7,7 @@ the differences between cells are the commands' and not the start states'.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
 
@@ -31,8 +32,15 @@ def cell_command(command: dict[str, float]) -> np.ndarray:
     return action
 
 
-def measure_cell(policy_id: str, command: dict[str, float], task: Task, preset: str, seed: int) -> GridPolicy:
-    evaluation = evaluate_policy(seed_policy(cell_command(command)), get_preset(preset), task, seed)
+CellFn = Callable[[int, int], None]
+"""Called with (cells measured, cells) after each cell; the worker publishes it as progress (and learns there
+whether the experiment still runs)."""
+
+
+def measure_cell(
+    policy_id: str, command: dict[str, float], task: Task, preset: str, seed: int, nthread: int | None = None
+) -> GridPolicy:
+    evaluation = evaluate_policy(seed_policy(cell_command(command)), get_preset(preset, nthread=nthread), task, seed)
     features = {k: (None if np.isnan(v) else v) for k, v in evaluation.features.items()}
     return GridPolicy(
         policy_id=policy_id,
@@ -43,8 +51,17 @@ def measure_cell(policy_id: str, command: dict[str, float], task: Task, preset: 
     )
 
 
-def measure_grid(task: Task, shape: tuple[int, int], preset: str, seed: int, out: Path) -> list[GridPolicy]:
-    """Every cell's GridPolicy, reusing those ``out``/grid.json holds from a run with the same settings."""
+def measure_grid(
+    task: Task,
+    shape: tuple[int, int],
+    preset: str,
+    seed: int,
+    out: Path,
+    nthread: int | None = None,
+    on_cell: CellFn | None = None,
+) -> list[GridPolicy]:
+    """Every cell's GridPolicy, reusing those ``out``/grid.json holds from a run with the same settings; progress
+    goes to ``on_cell`` when given, else to a bar on stderr."""
     settings = {"task": task.name, "grid": list(shape), "preset": preset, "seed": seed}
     path = out / "grid.json"
     done: dict[str, GridPolicy] = {}
@@ -60,12 +77,20 @@ def measure_grid(task: Task, shape: tuple[int, int], preset: str, seed: int, out
     cells = grid_cells(task, shape)
     out.mkdir(parents=True, exist_ok=True)
     with tqdm(
-        total=len(cells), initial=len(done), desc=f"grid {shape[0]}x{shape[1]} {task.name}", unit="policy"
+        total=len(cells),
+        initial=len(done),
+        desc=f"grid {shape[0]}x{shape[1]} {task.name}",
+        unit="policy",
+        disable=on_cell is not None,
     ) as bar:
+        if on_cell is not None:
+            on_cell(len(done), len(cells))
         for policy_id, command in cells:
             if policy_id in done:
                 continue
-            done[policy_id] = measure_cell(policy_id, command, task, preset, seed)
+            done[policy_id] = measure_cell(policy_id, command, task, preset, seed, nthread)
             write_json_atomic(path, {"settings": settings, "policies": [asdict(p) for p in done.values()]})
             bar.update()
+            if on_cell is not None:
+                on_cell(len(done), len(cells))
     return [done[policy_id] for policy_id, _ in cells]

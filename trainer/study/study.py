@@ -18,7 +18,7 @@ from trainer.study.answering import check_annotators
 from trainer.study.design import check_pair_count
 from trainer.study.figure import study_figure
 from trainer.study.grid import GRID_PRESETS, check_grid_task, grid_span, parse_grid
-from trainer.study.records import StudyPair
+from trainer.study.records import GridPolicy, StudyPair
 
 STUDY_FILE = "study.json"
 FIGURE_FILE = "study.png"
@@ -78,7 +78,6 @@ class StudyConfig:
 
 def run_discriminability(cfg: StudyConfig, out: Path) -> dict:
     """Measure the grid (resuming), draw and answer the pairs, write study.json and the figure; the summary."""
-    from trainer.preference.archive import write_json_atomic
     from trainer.study.answering import answer_pairs, make_annotators
     from trainer.study.design import choose_pairs
     from trainer.study.measure import measure_grid
@@ -87,6 +86,14 @@ def run_discriminability(cfg: StudyConfig, out: Path) -> dict:
     grid = measure_grid(task, cfg.grid, cfg.preset, cfg.seed, out)
     pairs = choose_pairs(grid, cfg.pairs, cfg.seed)
     answer_pairs(pairs, make_annotators(cfg.annotator, task, cfg.threshold, cfg.mistake, cfg.participants, cfg.seed))
+    return summarise(write_study(out, cfg, grid, pairs), out)
+
+
+def write_study(out: Path, cfg: StudyConfig, grid: list[GridPolicy], pairs: list[StudyPair]) -> dict:
+    """The study's record (settings, reference, span, grid, answered pairs) as ``out``/study.json."""
+    from trainer.preference.archive import write_json_atomic
+
+    task = get_task(cfg.task)
     study = {
         "config": asdict(cfg),
         "reference": task.targets,
@@ -94,26 +101,35 @@ def run_discriminability(cfg: StudyConfig, out: Path) -> dict:
         "grid": [asdict(p) for p in grid],
         "pairs": [p.to_dict() for p in pairs],
     }
+    out.mkdir(parents=True, exist_ok=True)
     write_json_atomic(out / STUDY_FILE, study)
-    return summarise(study, out)
+    return study
 
 
-def report(out: Path) -> dict:
-    """The summary and figure of a study folder, from its study.json alone."""
+def load_study(out: Path) -> dict:
+    """A study folder's study.json; a ValueError saying what to run when there is none."""
     path = out / STUDY_FILE
     if not path.is_file():
         raise ValueError(f"{out} has no {STUDY_FILE}; run `dapper study discriminability --out {out}` first")
     try:
-        study = json.loads(path.read_text())
+        return json.loads(path.read_text())
     except json.JSONDecodeError as err:
         raise ValueError(f"{path} is not valid JSON: {err}") from None
-    return summarise(study, out)
+
+
+def study_pairs(study: dict) -> list[StudyPair]:
+    return [StudyPair.from_dict(row) for row in study["pairs"]]
+
+
+def report(out: Path) -> dict:
+    """The summary and figure of a study folder, from its study.json alone."""
+    return summarise(load_study(out), out)
 
 
 def summarise(study: dict, out: Path) -> dict:
     """Fit the answers, draw the figure, and the one JSON object the command prints."""
     cfg = study["config"]
-    pairs = [StudyPair.from_dict(row) for row in study["pairs"]]
+    pairs = study_pairs(study)
     pooled, per_annotator = analyse(pairs, cfg["bootstrap"], cfg["seed"])
     title = f"{cfg['task']}: {len(pairs)} pairs of a {'x'.join(map(str, cfg['grid']))} grid, {cfg['annotator']}"
     figure = study_figure(pairs, pooled, per_annotator, title, out / FIGURE_FILE)

@@ -6,7 +6,8 @@ through the database (``annotator``), publishes phase, progress and ETA (``progr
 iteration and the archive's policies into their tables (``mirror``). The loop's run directory lives in the media
 folder, so after ``kill -9`` the next worker resumes the run where the loop's own files say it stopped (redone
 iterations reproduce the same queries, whose stored rows and labels are kept). A pause or stop is seen at the
-next progress report; the interrupted iteration is redone on resume.
+next progress report; the interrupted iteration is redone on resume. A study experiment runs no loop: its grid,
+clips and queries (``study``) resume the same way.
 """
 
 from trainer.worker.progress import Interrupted

@@ -1,5 +1,6 @@
 """The reference clip the label page shows above the candidates, when the researcher has not given one: a
-stand-in policy trained toward the task's f* on the perfect reward, kept beside the run like an archived one."""
+stand-in policy trained toward the task's f* on the perfect reward (a study's: the gait command that holds f*),
+kept beside the run like an archived one."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ from trainer.loop.config import ExperimentConfig
 from trainer.loop.progress import Phase
 from trainer.preference.archive import save_bank
 from trainer.rl.config import get_preset
+from trainer.rl.policy import Policy
 from trainer.rl.standin import render_episode, train_standin
 from trainer.store.db import Database
 from trainer.store.media import CLIP_SIZE, ExperimentMedia
@@ -27,23 +29,31 @@ def has_reference(db: Database, experiment_id: int) -> bool:
         return clip is not None
 
 
-def ensure_reference(db: Database, files: ExperimentMedia, cfg: ExperimentConfig, reporter: ProgressReporter) -> None:
-    """Train, roll out and render the reference policy unless the experiment has a reference clip already."""
+def ensure_reference(
+    db: Database,
+    files: ExperimentMedia,
+    cfg: ExperimentConfig,
+    reporter: ProgressReporter,
+    policy: Policy | None = None,
+) -> None:
+    """Train, roll out and render the reference policy unless the experiment has a reference clip already;
+    ``policy``: render this one instead of training one (a study's reference holds f*'s command)."""
     if has_reference(db, files.experiment_id):
         return
-    reporter.report(Phase.TRAINING_REFERENCE, 0.0, force=True)
     training = get_preset(cfg.preset, nthread=cfg.nthread)
-
-    def on_step(j: int, total: int, _stats: dict) -> None:
-        reporter.report(Phase.TRAINING_REFERENCE, j / total)
-
     seed = cfg.seed + REFERENCE_SEED_OFFSET
-    result = train_standin(training, cfg.task_spec, seed, on_step)
-    rollout = render_episode(result.policy, training, files.reference_clip, seed, size=CLIP_SIZE)
-    result.policy.save(files.reference_checkpoint)
+    if policy is None:
+        reporter.report(Phase.TRAINING_REFERENCE, 0.0, force=True)
+
+        def on_step(j: int, total: int, _stats: dict) -> None:
+            reporter.report(Phase.TRAINING_REFERENCE, j / total)
+
+        policy = train_standin(training, cfg.task_spec, seed, on_step).policy
+    rollout = render_episode(policy, training, files.reference_clip, seed, size=CLIP_SIZE)
+    policy.save(files.reference_checkpoint)
     save_bank(files.reference_bank, rollout)
     with db.session() as s:
-        policy = PolicyRow(
+        row = PolicyRow(
             experiment_id=files.experiment_id,
             key="reference",
             kind="reference",
@@ -51,12 +61,12 @@ def ensure_reference(db: Database, files: ExperimentMedia, cfg: ExperimentConfig
             checkpoint=files.relative(files.reference_checkpoint),
             features=named(policy_features(rollout.features[0])),
         )
-        s.add(policy)
+        s.add(row)
         s.flush()
         s.add(
             ClipRow(
                 experiment_id=files.experiment_id,
-                policy_id=policy.id,
+                policy_id=row.id,
                 kind="reference",
                 path=files.relative(files.reference_clip),
             )

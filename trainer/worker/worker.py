@@ -1,5 +1,5 @@
-"""The worker process: claims running experiments one at a time and runs the loop of each against the database,
-taking turns with the others (``claims``)."""
+"""The worker process: claims running experiments one at a time and runs the loop of each against the database (a
+study experiment's grid and queries instead, ``study``), taking turns with the others (``claims``)."""
 
 from __future__ import annotations
 
@@ -21,6 +21,7 @@ from trainer.worker.claims import Heartbeat, claim, release
 from trainer.worker.mirror import LoopOutput, mirror_run
 from trainer.worker.progress import Interrupted, ProgressReporter
 from trainer.worker.reference import ensure_reference
+from trainer.worker.study import run_study
 
 MIRRORED_AT = (Phase.QUERY_COLLECTION, Phase.ITERATION_DONE)
 """Phases before which the loop's output is copied to the database: policies reach it with their features
@@ -64,13 +65,10 @@ class Worker:
             cfg = replace(cfg, nthread=self.settings.worker_threads)
         with Heartbeat(self.db, experiment_id, self.id):
             try:
-                ensure_reference(self.db, files, cfg, reporter)
-                loop = Experiment(cfg, files.run_dir)
-                loop.annotator = PlatformAnnotator(self.db, files, loop.cfg, loop.archive.bank, reporter.report)
-                loop.progress = loop_progress(self.db, files, loop, reporter)
-                mirror_run(self.db, files, loop)
-                loop.run()
-                mirror_run(self.db, files, loop)
+                if cfg.kind == "study":
+                    run_study(self.db, files, cfg, reporter)
+                else:
+                    self.run_loop(files, cfg, reporter)
             except Interrupted as why:
                 release(self.db, experiment_id, self.id)
                 return str(why)
@@ -81,6 +79,16 @@ class Worker:
         reporter.finished()
         release(self.db, experiment_id, self.id, "finished")
         return "finished"
+
+    def run_loop(self, files: ExperimentMedia, cfg: ExperimentConfig, reporter: ProgressReporter) -> None:
+        """The DAPPER loop of the experiment, against the database, until it ends."""
+        ensure_reference(self.db, files, cfg, reporter)
+        loop = Experiment(cfg, files.run_dir)
+        loop.annotator = PlatformAnnotator(self.db, files, loop.cfg, loop.archive.bank, reporter.report)
+        loop.progress = loop_progress(self.db, files, loop, reporter)
+        mirror_run(self.db, files, loop)
+        loop.run()
+        mirror_run(self.db, files, loop)
 
     def run_forever(self, poll_s: float = 1.0, once: bool = False) -> None:
         """Claim and run experiments; with ``once``, return when none is waiting."""
