@@ -13,22 +13,16 @@ import time
 from pathlib import Path
 
 import pytest
+from campaign_runs import TINY, logs
 
 from trainer.campaign.spec import load_campaign
 from trainer.campaign.state import HEARTBEAT, STAMP
 from trainer.cli import main
 from trainer.loop.config import read_jsonl
 
-TIMINGS = ("policy_learning_s", "query_collection_s", "reward_update_s", "wall_s")
-CAMPAIGN = """
-[defaults]
-preset = "tiny"
-method = "baseline"
-queries_per_iteration = 5
-max_queries = 10
-nthread = 1
-logger = "none"
-
+CAMPAIGN = (
+    TINY
+    + """
 [[entry]]
 name = "killed"
 seed = 0
@@ -38,11 +32,7 @@ name = "short"
 seed = 1
 max_queries = 5
 """
-
-
-def logs(folder: Path) -> tuple[list[dict], list[dict]]:
-    iterations = [{k: v for k, v in it.items() if k not in TIMINGS} for it in read_jsonl(folder / "iterations.jsonl")]
-    return iterations, read_jsonl(folder / "queries.jsonl")
+)
 
 
 def kill_after_first_iteration(folder: Path, killed: dict, timeout_s: float = 240.0) -> None:

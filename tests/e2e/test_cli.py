@@ -86,8 +86,10 @@ def test_bench_precision_writes_both_files_with_every_field_and_resumes(tmp_path
 
 def test_bad_task_and_preset_are_clear_errors():
     proc = _dapper("bench", "train", "--task", "gallop")
-    assert proc.returncode == 2 and "invalid choice: 'gallop'" in proc.stderr and "posture" in proc.stderr
+    assert proc.returncode == 2 and "unknown task 'gallop'; choose one of: posture" in proc.stderr
     assert "Traceback" not in proc.stderr
+    proc = _dapper("bench", "train", "--task", "missing.toml")
+    assert proc.returncode == 2 and "cannot read task file missing.toml" in proc.stderr
     proc = _dapper("bench", "train", "--preset", "huge")
     assert proc.returncode == 2 and "tiny" in proc.stderr and "Traceback" not in proc.stderr
     proc = _dapper("bench", "train", "--video", "out.mp4")

@@ -11,6 +11,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import pytest
+from campaign_runs import TINY, logs
 
 from trainer.campaign.engine import Job, run_plan
 from trainer.campaign.spec import load_campaign
@@ -18,32 +19,15 @@ from trainer.campaign.state import STAMP, State
 from trainer.campaign.status import hours_left, rate, read_states, status_table
 from trainer.campaign.version import code_version
 from trainer.cli import main
-from trainer.loop.config import read_jsonl
 from trainer.loop.experiment import run_experiment
 
 ROOT = Path(__file__).resolve().parents[2]
-TIMINGS = ("policy_learning_s", "query_collection_s", "reward_update_s", "wall_s")
-TINY = """
-[defaults]
-preset = "tiny"
-method = "baseline"
-queries_per_iteration = 5
-max_queries = 10
-nthread = 1
-logger = "none"
-"""
 
 
 def write_campaign(folder: Path, text: str, defaults: str = TINY) -> Path:
     path = folder / "c.toml"
     path.write_text(f'out = "{folder / "out"}"\n{defaults}\n{text}')
     return path
-
-
-def logs(folder: Path) -> tuple[list[dict], list[dict]]:
-    """A run's iterations (without their timings, which no two runs share) and queries."""
-    iterations = [{k: v for k, v in it.items() if k not in TIMINGS} for it in read_jsonl(folder / "iterations.jsonl")]
-    return iterations, read_jsonl(folder / "queries.jsonl")
 
 
 def test_the_papers_campaign_expands_to_its_runs_each_once():
