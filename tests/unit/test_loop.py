@@ -12,10 +12,10 @@ import pytest
 from trainer.annotators import Query, SimulatedAnnotator
 from trainer.features.extractor import d_pref, policy_features
 from trainer.features.tasks import FEATURE_NAMES, get_task
-from trainer.loop.config import ExperimentConfig, json_safe, read_jsonl
+from trainer.loop.config import ExperimentConfig, is_check, json_safe, read_jsonl, run_summary
 from trainer.loop.experiment import Experiment, run_experiment
 from trainer.loop.methods import METHODS
-from trainer.loop.queries import CHECK_MARGIN, check_queries, is_check
+from trainer.loop.queries import CHECK_MARGIN, check_queries
 from trainer.loop.report import colour, parameter_curves
 from trainer.loop.runs import Run
 from trainer.loop.sweep import sweep_specs
@@ -305,3 +305,12 @@ def test_check_queries_are_drawn_among_the_pairs_far_enough_apart_else_the_wides
     far = sum(gap > CHECK_MARGIN for gap in gaps.values())
     widest = sorted(gaps.values(), reverse=True)[: far + 3]
     assert sorted((gaps[p] for p in drawn(far + 3, CHECK_MARGIN)), reverse=True) == pytest.approx(widest)
+
+
+def test_the_summary_s_discrimination_rate_is_the_method_s_own_queries():
+    """A check query answered "can't decide" says the annotator missed an obvious pair, not that the method asked
+    an indiscriminable one."""
+    own = [{"y": 1.0}, {"y": 0.0}, {"y": 0.5}, {"y": 1.0}]
+    checks = [{"y": 0.5, "known_y": 1.0}, {"y": 0.5, "known_y": 0.0}]
+    summary = run_summary(ExperimentConfig(), [], own + checks, 1.0)
+    assert summary["discriminable_rate"] == 0.75 and summary["queries"] == 6

@@ -331,11 +331,17 @@ def query_row(query: Query, y: float, task: Task) -> dict:
     }
 
 
+def is_check(row: dict) -> bool:
+    """Whether a ``queries.jsonl`` row is a check query's (the loop trains on every other row)."""
+    return row.get("known_y") is not None
+
+
 def run_summary(cfg: ExperimentConfig, iterations: list[dict], queries: list[dict], wall_s: float) -> dict:
-    """``summary.json``: whether and when a learned policy met the convergence criterion, and the run's totals."""
+    """``summary.json``: whether and when a learned policy met the convergence criterion, and the run's totals.
+    The discrimination rate is the method's own queries' (check queries measure the annotator)."""
     d = [it["d_pref"] for it in iterations]
     converged = [it for it in iterations if it["d_pref"] < cfg.convergence]
-    labels = [q["y"] for q in queries]
+    labels = [q["y"] for q in queries if not is_check(q)]
     return {
         "method": cfg.method,
         "task": cfg.task,

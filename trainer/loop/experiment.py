@@ -30,6 +30,7 @@ from trainer.loop.config import (
     ExperimentConfig,
     append_jsonl,
     checked_config,
+    is_check,
     json_safe,
     query_row,
     read_jsonl,
@@ -38,7 +39,7 @@ from trainer.loop.config import (
 from trainer.loop.methods import Method, get_method
 from trainer.loop.parts import build_parts
 from trainer.loop.progress import Phase, ProgressFn
-from trainer.loop.queries import WithChecks, is_check, known_answer
+from trainer.loop.queries import WithChecks, known_answer
 from trainer.loop.tracking import NoLogger, RunLogger, make_logger
 from trainer.preference.archive import ArchiveEntry, PolicyArchive, write_json_atomic
 from trainer.preference.discriminator import Discriminator

@@ -199,11 +199,6 @@ class CheckQuery(Query):
     """y of the better side: 1 when x's d_pref is the smaller."""
 
 
-def is_check(row: dict) -> bool:
-    """Whether a ``queries.jsonl`` row is a check query's (the loop trains on every other row)."""
-    return row.get("known_y") is not None
-
-
 def known_answer(query: Query) -> dict:
     """The fields a check query adds to its ``queries.jsonl`` row."""
     return {"known_y": query.known_y} if isinstance(query, CheckQuery) else {}

@@ -10,9 +10,9 @@ from __future__ import annotations
 import numpy as np
 
 from trainer.features.tasks import N_FEATURES, Task
+from trainer.loop.config import is_check
 from trainer.loop.learners import SeedFn
 from trainer.loop.methods import Method
-from trainer.loop.queries import is_check
 from trainer.preference.archive import PolicyArchive
 from trainer.preference.discriminator import Discriminator
 from trainer.preference.reward_model import PreferencePairs, PreferenceRewardConfig, PreferenceRewardModel
