@@ -34,14 +34,14 @@ TOKEN = "bench-token"
 AUTH = {"Authorization": f"Bearer {TOKEN}"}
 
 
-def _free_port() -> int:
+def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
 
 
 def _start(data: Path, *commands: list[str]) -> tuple[list[subprocess.Popen], httpx.Client]:
-    port = _free_port()
+    port = free_port()
     env = {**os.environ, "DAPPER_DATA_DIR": str(data), "DAPPER_API_TOKEN": TOKEN, "DAPPER_PORT": str(port)}
     procs = [subprocess.Popen([sys.executable, "-m", *c], env=env, stdout=subprocess.DEVNULL) for c in commands]
     http = httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=60)
@@ -60,7 +60,10 @@ def _stop(procs: list[subprocess.Popen]) -> None:
         p.wait(timeout=30)
 
 
-def _percentiles(ms: list[float]) -> dict[str, float]:
+def percentiles(ms: list[float]) -> dict[str, float] | None:
+    """n, p50, p95 and max of latencies in ms; None for none."""
+    if not ms:
+        return None
     a = np.array(ms)
     return {
         "n": len(a),
@@ -136,9 +139,9 @@ def latency(annotators: int, labels: int, think: float, stagger: bool) -> dict:
         "served_twice": len(served) - len(set(served)),
         "failed_posts": len(failures),
         "labels_per_s": round(len(post_ms) / wall, 1),
-        "post_label": _percentiles(post_ms),
-        "post_label_in_server": _percentiles(post_server_ms),
-        "get_next": _percentiles(get_ms),
+        "post_label": percentiles(post_ms),
+        "post_label_in_server": percentiles(post_server_ms),
+        "get_next": percentiles(get_ms),
     }
 
 

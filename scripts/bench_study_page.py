@@ -27,7 +27,6 @@ import os
 import random
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -37,11 +36,10 @@ from typing import Any
 
 import httpx
 import numpy as np
+from bench_platform import AUTH, TOKEN, free_port, percentiles  # the platform benchmark's, beside this file
 from playwright.sync_api import Page, Response, sync_playwright
 from playwright.sync_api import TimeoutError as PlaywrightTimeout
 
-TOKEN = "bench-token"
-AUTH = {"Authorization": f"Bearer {TOKEN}"}
 CHOICES = ("left", "cant_decide", "right")
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--no-first-run", "--disable-background-networking"]
 PROJECTED_THINK_S = (5.0, 8.0)
@@ -79,12 +77,6 @@ SOURCES = "[...document.querySelectorAll('#query-screen video')].map(v => v.getA
 
 def log(text: str) -> None:
     print(text, file=sys.stderr, flush=True)
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def chromium() -> str:
@@ -136,18 +128,6 @@ class Platform:
                 p.kill()
                 p.wait()
         self.http.close()
-
-
-def percentiles(values: list[float]) -> dict[str, float | int] | None:
-    if not values:
-        return None
-    a = np.array(values)
-    return {
-        "n": len(a),
-        "p50_ms": round(float(np.percentile(a, 50)), 1),
-        "p95_ms": round(float(np.percentile(a, 95)), 1),
-        "max_ms": round(float(a.max()), 1),
-    }
 
 
 def choices(kind: str, pairs: int, seed: int) -> list[str]:

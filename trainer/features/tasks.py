@@ -30,6 +30,12 @@ def named(values: np.ndarray) -> dict[str, float | None]:
     return {n: (None if np.isnan(v) else round(float(v), 4)) for n, v in zip(FEATURE_NAMES, values, strict=True)}
 
 
+def unnamed(values: dict[str, float | None]) -> np.ndarray:
+    """``named``'s inverse: {name: value} as a vector in table order, NaN for unmeasured features and for columns
+    the record predates (a feature added to the table later)."""
+    return np.array([values.get(n) for n in FEATURE_NAMES], dtype=np.float64)
+
+
 def normalise(features: np.ndarray, columns: np.ndarray | None = None) -> np.ndarray:
     """Table units to [0, 1] by the table's min/max (clipped); NaN stays NaN.
 

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from trainer.features.tasks import FEATURE_NAMES, N_FEATURES
+from trainer.features.tasks import N_FEATURES, unnamed
 from trainer.rl.evaluate import Rollout
 from trainer.rl.policy import Policy
 
@@ -109,5 +109,4 @@ class PolicyArchive:
 
     def policy_features(self) -> np.ndarray:
         """f(pi) of every entry, (M, N_FEATURES), in index order."""
-        rows = [[e.features.get(n) for n in FEATURE_NAMES] for e in self.entries.values()]
-        return np.array(rows, dtype=np.float64)  # None (unmeasured, or recorded before the column existed): NaN
+        return np.array([unnamed(e.features) for e in self.entries.values()])

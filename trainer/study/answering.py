@@ -12,8 +12,8 @@ import numpy as np
 
 from trainer.annotators.base import InstantAnnotator, Query
 from trainer.annotators.simulated import NoisyAnnotator, SimulatedAnnotator
-from trainer.features.tasks import Task
-from trainer.study.records import Answer, StudyPair, feature_vector
+from trainer.features.tasks import Task, unnamed
+from trainer.study.records import Answer, StudyPair
 
 ANNOTATORS = ("simulated", "noisy")
 ANSWER_STREAM = 11
@@ -51,8 +51,8 @@ def study_query(pair: StudyPair) -> Query:
         episode_x=0,
         policy_i=pair.policy_i,
         episode_i=0,
-        features_x=feature_vector(pair.features_x)[None],
-        features_i=feature_vector(pair.features_i)[None],
+        features_x=unnamed(pair.features_x)[None],
+        features_i=unnamed(pair.features_i)[None],
     )
 
 

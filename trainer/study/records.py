@@ -9,10 +9,8 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 
-import numpy as np
-
 from trainer.features.extractor import d_pref
-from trainer.features.tasks import FEATURE_NAMES, Task
+from trainer.features.tasks import Task, unnamed
 
 DECIDED = (0.0, 1.0)
 
@@ -74,14 +72,9 @@ class StudyPair:
         return cls(**(row | {"answers": [Answer(**a) for a in row.get("answers", [])]}))
 
 
-def feature_vector(features: dict[str, float | None]) -> np.ndarray:
-    """Named features as a vector in table order, NaN for unmeasured or absent ones."""
-    return np.array([np.nan if features.get(n) is None else features[n] for n in FEATURE_NAMES], dtype=np.float64)
-
-
 def policy_error(features: dict[str, float | None], task: Task) -> float:
     """d_pref of named features to the task's f*."""
-    return float(d_pref(feature_vector(features), task))
+    return float(d_pref(unnamed(features), task))
 
 
 def make_pair(pair_id: int, x: GridPolicy, i: GridPolicy) -> StudyPair:
