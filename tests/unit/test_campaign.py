@@ -33,12 +33,27 @@ def write_campaign(folder: Path, text: str, defaults: str = TINY) -> Path:
 def test_the_papers_campaign_expands_to_its_runs_each_once():
     campaign = load_campaign(ROOT / "docs" / "results" / "campaign.toml")
     sizes = {e.name: len(e.runs) for e in campaign.entries}
-    # ex1: 2 methods x 3 thresholds x 5 seeds; ablations 4 x 3; ex3 4 values x 3 seeds each; ex5 2 tasks x 2 x 3;
-    # gpt 2 x 5. ex3's alpha = 5 and beta = 0.6 are ex1's DAPPER at medium, seeds 0-2: 88 named, 82 distinct.
-    assert sizes == {"ex1": 30, "ex1-ablations": 12, "ex3-alpha": 12, "ex3-beta": 12, "ex5": 12, "gpt": 10}
-    assert len(campaign.plans) == 82
+    # ex1: 2 methods x 3 thresholds x 5 seeds; ablations 4 x 3; calculation time: ex1's medium runs again, and the
+    # baseline at 2 J x 3 seeds; ex3 4 values x 3 seeds each; ex5 2 tasks x 2 x 3; gpt 2 x 5. ex3's alpha = 5 and
+    # beta = 0.6 are ex1's DAPPER at medium, seeds 0-2: 114 named, 88 distinct.
+    assert sizes == {
+        "ex1": 30,
+        "ex1-ablations": 12,
+        "calculation-time": 10,
+        "calculation-time-J": 6,
+        "ex3-alpha": 12,
+        "ex3-beta": 12,
+        "ex5": 12,
+        "gpt": 10,
+    }
+    assert len(campaign.plans) == 88
     shared = {p.name: p.entries for p in campaign.plans if len(p.entries) > 1}
-    assert shared == {f"posture/dapper_medium_s{s}": ("ex1", "ex3-alpha", "ex3-beta") for s in range(3)}
+    medium = ("ex1", "calculation-time")
+    assert shared == {
+        **{f"posture/dapper_medium_s{s}": (*medium, "ex3-alpha", "ex3-beta") for s in range(3)},
+        **{f"posture/dapper_medium_s{s}": medium for s in (3, 4)},
+        **{f"posture/baseline_medium_s{s}": medium for s in range(5)},
+    }
     assert [p.cfg.seed for p in campaign.plans] == sorted(p.cfg.seed for p in campaign.plans)  # seeds slowest
     names = {p.name for p in campaign.plans}
     assert {"posture/dapper_medium_s0_alpha0.001", "normal/baseline_medium_s2"} <= names

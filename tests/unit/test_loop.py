@@ -16,7 +16,7 @@ from trainer.loop.config import ExperimentConfig, is_check, json_safe, read_json
 from trainer.loop.experiment import Experiment, run_experiment
 from trainer.loop.methods import METHODS
 from trainer.loop.queries import CHECK_MARGIN, check_queries
-from trainer.loop.report import colour, parameter_curves
+from trainer.loop.report import colour, parameter_curves, seconds_to_converge
 from trainer.loop.runs import Run
 from trainer.loop.sweep import sweep_specs
 from trainer.preference.archive import PolicyArchive
@@ -204,6 +204,25 @@ def test_ex3_curves_group_dapper_runs_by_one_parameter(tmp_path):
     assert list(curves) == ["α=0.001 (start ±0.0)", "α=5.0 (start ±0.0)"]  # the baseline is not DAPPER
     assert {t: len(g) for t, g in curves["α=5.0 (start ±0.0)"].items()} == {0.3: 2, 0.2: 1}
     assert list(parameter_curves(runs, "beta")) == ["β=0.6 (start ±0.0)", "β=0.6 (α=0.001, start ±0.0)"]
+
+
+def test_seconds_to_converge_sum_the_phases_not_the_wall_clock(tmp_path):
+    def it(d: float, learn: float, wall: float) -> dict:
+        return {
+            "d_pref": d,
+            "policy_learning_s": learn,
+            "query_collection_s": 1.0,
+            "reward_update_s": 2.0,
+            "wall_s": wall,
+        }
+
+    # the run was paused for 1000 s during its second iteration: its wall clock says 1220 s at convergence
+    iterations = [it(0.05, 100.0, 110.0), it(0.019, 90.0, 1220.0), it(0.01, 80.0, 1310.0)]
+    run = Run(tmp_path, ExperimentConfig().to_dict(), iterations, {})
+    assert seconds_to_converge(run) == 100.0 + 3.0 + 90.0 + 3.0
+    strict = Run(tmp_path, ExperimentConfig(convergence=0.015).to_dict(), iterations, {})
+    assert seconds_to_converge(strict) == 196.0 + 83.0
+    assert seconds_to_converge(Run(tmp_path, ExperimentConfig().to_dict(), iterations[:1], {})) is None
 
 
 @pytest.mark.parametrize(

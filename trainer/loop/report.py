@@ -210,6 +210,19 @@ def figure_threshold(runs: list[Run], path: Path) -> None:
     fig.savefig(path, dpi=120)
 
 
+def seconds_to_converge(run: Run) -> float | None:
+    """The phases' seconds summed over the iterations up to the first policy under the run's convergence
+    criterion (None if none got there).
+    Summed phase times, not the logged wall clock: a run paused (SIGSTOP) or stopped and resumed between
+    iterations counts the pause in its wall clock, and the paper's figure stacks the phases too."""
+    total, criterion = 0.0, run.config.get("convergence", 0.02)
+    for it in run.iterations:
+        total += sum(it[p] for p in PHASES)
+        if it["d_pref"] < criterion:
+            return total
+    return None
+
+
 def figure_calculation_time(runs: list[Run], path: Path) -> None:
     groups = _groups(runs)
     labels = [f"{m}\n{threshold_label(t)}" for m, t in groups]
@@ -222,10 +235,7 @@ def figure_calculation_time(runs: list[Run], path: Path) -> None:
         bottom += mean
     left.set_ylabel("seconds per iteration")
     left.legend(fontsize=8)
-    to_converge = []
-    for g in groups.values():
-        times = [next((it["wall_s"] for it in r.iterations if it["d_pref"] < 0.02), np.nan) for r in g]
-        to_converge.append(_stats([t for t in times if not np.isnan(t)]))
+    to_converge = [_stats([t for t in map(seconds_to_converge, g) if t is not None]) for g in groups.values()]
     right.bar(labels, [s[0] for s in to_converge], yerr=[s[1] for s in to_converge], capsize=3)
     right.set_ylabel("seconds to converge (converged runs)")
     if all(np.isnan(s[0]) for s in to_converge):
