@@ -48,9 +48,9 @@ def main() -> None:
     touch = np.concatenate(contacts, axis=1)  # (E, steps * decimation, 4)
     phase, cycle = np.stack(phase, 1), np.stack(cycle, 1)
     start = 40 * sub
-    gaps, late = [], {0: [], 3: []}
+    gaps, late = [], {0: [], 1: [], 2: [], 3: []}
     for e in range(args.episodes):
-        lands = {foot: [k for k in touchdowns(touch[e, :, foot], 2 * sub) if k >= start] for foot in (0, 3)}
+        lands = {foot: [k for k in touchdowns(touch[e, :, foot], 2 * sub) if k >= start] for foot in (0, 1, 2, 3)}
         for k in lands[3]:
             if lands[0]:
                 nearest = min(lands[0], key=lambda j: abs(j - k))
@@ -66,7 +66,7 @@ def main() -> None:
         f"RR - FL touchdown [ms] over {len(g)} pairs: mean {g.mean():.1f}, sd {g.std():.1f}, "
         f"mean |.| {np.abs(g).mean():.1f}, within 5 ms {np.mean(np.abs(g) <= 5):.2f}"
     )
-    for foot, name in ((0, "FL"), (3, "RR")):
+    for foot, name in ((0, "FL"), (1, "FR"), (2, "RL"), (3, "RR")):
         v = np.array(late[foot])
         q = np.percentile(v, [5, 25, 50, 75, 95]).round(0)
         print(
