@@ -37,6 +37,15 @@ def test_nominal_gait_walks_forward_at_about_one_meter_per_second():
     assert f[3] == pytest.approx(50.0, abs=10.0) and f[5] < 15.0  # FR half a cycle after FL, RR with FL
 
 
+def test_a_short_cycle_still_walks_at_the_commanded_speed():
+    # a 0.3 s cycle: shorter strides lag their targets more, and a sweep-speed cap fixed at the nominal cycle's
+    # held these robots at 0.86 m/s (0.93 with the cap scaled by the cycle)
+    features, vx, fell = _walk({2: -0.5})
+    assert not fell.any()
+    assert np.nanmean(features, axis=0)[2] == pytest.approx(0.3, abs=0.01)
+    assert np.mean(vx) > 0.9
+
+
 def test_height_and_incline_commands_move_the_measured_features():
     low, _, _ = _walk({0: -0.6}, steps=100, n=16)
     high, _, _ = _walk({0: 0.8}, steps=100, n=16)

@@ -92,6 +92,11 @@ class GaitControllerConfig:
     """Integral gain [1/s] from forward-speed error to the stance sweep speed. Position-controlled legs lag
     their targets, so sweeping at the commanded speed walks slower than commanded; the integrator finds the
     sweep speed that walks at the command, per robot and gait."""
+    sweep_bias_max: float = 1.0
+    """Cap of the integrator's sweep-speed excess [m/s] at the nominal cycle and longer, scaled up by nominal /
+    commanded cycle below it: shorter strides lag their targets more, and at a 0.3 s cycle a fixed cap of 1.0 held
+    the robot at 0.87 m/s (constraint satisfaction 0.48; 0.92 with the scaled cap, ``dapper bench envelope``). A
+    higher cap at the nominal and longer cycles lowered their satisfaction (0.5 s: 0.97 to 0.88)."""
     speed_proportional: float = 0.6
     """Proportional gain from forward-speed error to the stance sweep speed."""
     sweep_bias_init: float = 0.4
@@ -235,7 +240,8 @@ class GaitController:
 
         self.heading_integral = np.clip(self.heading_integral + c.dt * yaw, -0.3, 0.3)
         yaw_rate = -c.heading_gain * yaw - c.heading_integral_gain * self.heading_integral + cmd["yaw_rate"]
-        self.sweep_bias = np.clip(self.sweep_bias + c.speed_integral * c.dt * (cmd["vx"] - v_head[:, 0]), -0.5, 1.0)
+        cap = c.sweep_bias_max * np.maximum(1.0, c.cycle_range[1] / self.cycle)
+        self.sweep_bias = np.clip(self.sweep_bias + c.speed_integral * c.dt * (cmd["vx"] - v_head[:, 0]), -0.5, cap)
         # Hip positions in the levelled frame decide each leg's share of the turning sweep.
         hip_lev = rotate(r_pr, np.broadcast_to(geo.haa, (n, 4, 3)))
         sweep = cmd["vx"] + self.sweep_bias + c.speed_proportional * (cmd["vx"] - v_head[:, 0])
