@@ -1,5 +1,5 @@
-"""Campaign files: parsing and its errors, status of a half-done campaign, resuming through `campaign run`, and
-the report from logs alone."""
+"""Campaign files: parsing and its errors, status of a half-done campaign, resuming through `campaign run`, the
+report from logs alone, and collecting the logs to commit."""
 
 from __future__ import annotations
 
@@ -188,3 +188,42 @@ def test_the_code_version_ignores_docstrings_comments_and_layout_but_not_code(tm
     changed.write_text('"""Doc."""\nX = 2\n\n\ndef f():\n    return X\n')
     assert _executed(original) == _executed(reworded)
     assert _executed(original) != _executed(changed)
+
+
+def test_collect_copies_the_logs_to_commit_and_leaves_models_and_other_code_behind(tmp_path, capsys):
+    entry = '[[entry]]\nname = "ex1"\nmethod = "dapper"\nseeds = [0, 1, 2]\n'
+    path = write_campaign(tmp_path, entry, defaults="")
+    campaign = load_campaign(path)
+    code = code_version()
+    for plan, made_by in zip(campaign.plans, (code, "0123456789ab", None), strict=True):
+        folder = campaign.folder(plan)
+        if made_by is None:  # started, nothing finished yet
+            folder.mkdir(parents=True)
+            continue
+        shutil.copytree(ROOT / "docs" / "results" / "ties" / "logs" / plan.name.split("/")[1], folder)
+        (folder / STAMP).write_text(json.dumps({"code": made_by, "threads": 2, "starts": 1}))
+        (folder / "policies").mkdir()
+        (folder / "policies" / "it-0001.pt").write_bytes(b"weights")
+        (folder / "heartbeat.json").write_text("{}")
+    ours, other, empty = (p.name for p in campaign.plans)
+
+    assert main(["campaign", "collect", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert f"skipped {other}: made by code version 0123456789ab, this is {code}" in out
+    assert f"skipped {empty}: no finished iteration" in out
+    assert f"collected the logs of 1 of 3 runs in {tmp_path / 'runs'}" in out
+    copied = tmp_path / "runs" / ours
+    assert sorted(p.name for p in copied.iterdir()) == sorted(
+        ["campaign.json", "config.json", "iterations.jsonl", "queries.jsonl", "summary.json"]
+    )
+    assert logs(copied) == logs(campaign.folder(campaign.plans[0]))
+    assert not (tmp_path / "runs" / other).exists()
+    # the collected folder is a campaign folder the report (and status) read
+    assert read_states(campaign, list(campaign.plans), code)[ours].state == State.DONE
+    recollected = load_campaign(path, tmp_path / "runs")
+    assert read_states(recollected, list(recollected.plans), code)[ours].state == State.DONE
+
+    assert main(["campaign", "collect", str(path), "--any-code", "--to", str(tmp_path / "all")]) == 0
+    assert (tmp_path / "all" / other / "iterations.jsonl").exists()
+    assert main(["campaign", "collect", str(path), "--to", str(campaign.out)]) == 2
+    assert "is the campaign's own folder" in capsys.readouterr().err

@@ -1,4 +1,4 @@
-"""`dapper campaign run | status | report FILE`: the sub-commands, hooked into ``trainer.cli`` by two calls.
+"""`dapper campaign run | status | report | collect FILE`: the sub-commands, hooked into ``trainer.cli`` by two calls.
 
 Light on purpose, like ``trainer.cli``: the training stack loads only in the processes that run experiments.
 """
@@ -22,7 +22,8 @@ def add_campaign_parser(sub: argparse._SubParsersAction) -> None:
     run = actions.add_parser("run", help="run the campaign's missing and unfinished runs (each resumes exactly)")
     status = actions.add_parser("status", help="per entry: runs done, running and left, and CPU hours left")
     report = actions.add_parser("report", help="the paper's figures and a table of its quantities, from the logs")
-    for p in (run, status, report):
+    collect = actions.add_parser("collect", help="copy the runs' logs (no models) to a folder to commit")
+    for p in (run, status, report, collect):
         p.add_argument("file", type=Path, help="the campaign file (TOML), e.g. docs/results/campaign.toml")
         p.add_argument("--out", type=Path, default=None, help="the campaign's folder (default: the file's out)")
     run.add_argument("--only", default=None, help="comma-separated entry names (default: every entry)")
@@ -31,10 +32,14 @@ def add_campaign_parser(sub: argparse._SubParsersAction) -> None:
         "--ray", default=None, metavar="auto|ADDRESS", help="run each run as a Ray task on this cluster (pip: [ray])"
     )
     run.add_argument("--retries", type=int, default=3, help="Ray: retries of a run whose worker died (default 3)")
-    report.add_argument(
-        "--any-code", action="store_true", help="also report runs of other code versions (default: this one's only)"
-    )
     report.add_argument("--to", type=Path, default=None, help="where to write (default: the campaign's report/)")
+    collect.add_argument(
+        "--to", type=Path, default=None, help="where to copy (default: runs/ beside the campaign file)"
+    )
+    for p in (report, collect):
+        p.add_argument(
+            "--any-code", action="store_true", help="also runs of other code versions (default: this one's only)"
+        )
 
 
 def run_campaign_command(args: argparse.Namespace) -> None:
@@ -51,6 +56,13 @@ def run_campaign_command(args: argparse.Namespace) -> None:
             print(path)
         for name, why in sorted(report.skipped.items()):
             print(f"skipped {name}: {why}")
+    elif args.campaign == "collect":
+        from trainer.campaign.collect import collect_logs
+
+        collected = collect_logs(campaign, args.to or args.file.parent / "runs", None if args.any_code else code)
+        for name, why in sorted(collected.skipped.items()):
+            print(f"skipped {name}: {why}")
+        print(f"collected the logs of {len(collected.copied)} of {len(campaign.plans)} runs in {collected.to}")
     elif args.campaign == "run":
         _run(campaign, code, args)
 

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from trainer.campaign.spec import Campaign
-from trainer.campaign.state import STAMP, finished, read_json
+from trainer.campaign.state import finished, left_out, read_json
 from trainer.loop.config import read_jsonl
 from trainer.loop.report import write_report
 from trainer.loop.runs import Run, load_runs, threshold_label
@@ -44,7 +44,7 @@ def write_campaign_report(campaign: Campaign, code: str | None, out: Path | None
     for entry in campaign.entries:
         for name in entry.runs:
             folder, cfg = campaign.folder(plans[name]), plans[name].cfg
-            why = _left_out(folder, code)
+            why = left_out(folder, code)
             if why:
                 skipped[name] = why
             elif folder not in groups[entry.report][cfg.task, cfg.preset]:
@@ -66,15 +66,6 @@ def write_campaign_report(campaign: Campaign, code: str | None, out: Path | None
     intro = f"# {campaign.path.name}\n\n{counted}, code version {code or 'any'}; mean ± std over seeds.\n\n"
     (out / "results.md").write_text(intro + HEADER + "".join(sections) + _notes(skipped))
     return CampaignReport([*written, out / "results.md"], skipped | figures_skipped)
-
-
-def _left_out(folder: Path, code: str | None) -> str:
-    if not read_jsonl(folder / "iterations.jsonl"):
-        return "no finished iteration"
-    made_by = (read_json(folder / STAMP) or {}).get("code")
-    if code is not None and made_by != code:
-        return f"made by code version {made_by}, this is {code}"
-    return ""
 
 
 def _rows(report: str, task: str, runs: list[Run]) -> str:

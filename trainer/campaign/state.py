@@ -16,7 +16,7 @@ from enum import StrEnum
 from pathlib import Path
 
 from trainer.campaign.spec import RunPlan
-from trainer.loop.config import ExperimentConfig
+from trainer.loop.config import ExperimentConfig, read_jsonl
 
 STAMP = "campaign.json"
 HEARTBEAT = "heartbeat.json"
@@ -58,6 +58,17 @@ def read_json(path: Path) -> dict | None:
         return json.loads(path.read_text())
     except (OSError, json.JSONDecodeError):
         return None
+
+
+def left_out(folder: Path, code: str | None) -> str:
+    """Why a run folder's logs are not reported (or collected): none yet, or another code version's ("" if they
+    are; ``code`` None takes every version)."""
+    if not read_jsonl(folder / "iterations.jsonl"):
+        return "no finished iteration"
+    made_by = (read_json(folder / STAMP) or {}).get("code")
+    if code is not None and made_by != code:
+        return f"made by code version {made_by}, this is {code}"
+    return ""
 
 
 def finished(summary: dict, cfg: ExperimentConfig) -> bool:
