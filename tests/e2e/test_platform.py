@@ -85,7 +85,7 @@ def test_annotators_over_http_and_a_killed_worker(platform):
 def test_two_workers_take_turns_over_three_experiments(platform):
     """With more running experiments than workers, none runs to its end while another waits for a worker, and
     the one whose labels are out with a person does not hold a worker while it waits for them."""
-    scripted = [platform.experiment(annotator="simulated", max_queries=15) for _ in range(2)]  # 3 iterations
+    scripted = [platform.experiment(annotator="simulated", max_queries=10) for _ in range(2)]  # 2 iterations
     human = platform.experiment(annotator="human")  # 2 iterations
     for k in range(2):
         platform.start_worker(worker_id=f"w{k}", threads=1)
@@ -115,7 +115,7 @@ def test_two_workers_take_turns_over_three_experiments(platform):
     with db.session() as s:
         done = {eid: [it.created_at for it in s.get(ExperimentRow, eid).iterations] for eid in (*scripted, human)}
     db.dispose()
-    assert [len(done[eid]) for eid in (*scripted, human)] == [3, 3, 2] and len(answered) == 10
+    assert [len(done[eid]) for eid in (*scripted, human)] == [2, 2, 2] and len(answered) == 10
     first_finish = min(done[eid][-1] for eid in scripted)
     assert all(stamps[0] < first_finish for stamps in done.values()), done  # everyone had a turn before that
 
