@@ -45,10 +45,16 @@ def _start(data: Path, *commands: list[str]) -> tuple[list[subprocess.Popen], ht
     env = {**os.environ, "DAPPER_DATA_DIR": str(data), "DAPPER_API_TOKEN": TOKEN, "DAPPER_PORT": str(port)}
     procs = [subprocess.Popen([sys.executable, "-m", *c], env=env, stdout=subprocess.DEVNULL) for c in commands]
     http = httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=60)
+    wait_healthy(http)
+    return procs, http
+
+
+def wait_healthy(http: httpx.Client) -> None:
+    """Return once the server behind ``http`` answers its health check (30 s at most)."""
     for _ in range(300):
         try:
             if http.get("/api/v1/health").status_code == 200:
-                return procs, http
+                return
         except httpx.TransportError:
             time.sleep(0.1)
     raise RuntimeError("the server did not start")

@@ -36,7 +36,7 @@ from typing import Any
 
 import httpx
 import numpy as np
-from bench_platform import AUTH, TOKEN, free_port, percentiles  # the platform benchmark's, beside this file
+from bench_platform import AUTH, TOKEN, free_port, percentiles, wait_healthy  # beside this file
 from playwright.sync_api import Page, Response, sync_playwright
 from playwright.sync_api import TimeoutError as PlaywrightTimeout
 
@@ -100,13 +100,7 @@ class Platform:
                 self.procs.append(subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT))
         self.base_url = f"http://127.0.0.1:{port}"
         self.http = httpx.Client(base_url=self.base_url, timeout=120, headers=AUTH)
-        for _ in range(300):
-            try:
-                if self.http.get("/api/v1/health").status_code == 200:
-                    return
-            except httpx.TransportError:
-                time.sleep(0.1)
-        raise RuntimeError("the server did not start")
+        wait_healthy(self.http)
 
     def check_alive(self) -> None:
         for name, p in zip(self.logs, self.procs, strict=True):

@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 from alembic import command
 from alembic.autogenerate import compare_metadata
-from alembic.config import Config
 from alembic.migration import MigrationContext
 from sqlalchemy import func, select
 
@@ -19,7 +18,7 @@ from trainer.features.tasks import FEATURE_NAMES
 from trainer.store import Database, ExperimentRow, LabelRow, QueryRow
 from trainer.store.annotator import DatabaseAnnotator
 from trainer.store.choices import canonical_label
-from trainer.store.db import ALEMBIC_DIR
+from trainer.store.db import alembic_config
 from trainer.store.errors import Conflict, Forbidden, InvalidInput, NotFound, StoreError
 from trainer.store.labels import lease_next_query, query_status, submit_label, undo_label
 from trainer.store.models import Base, LeaseRow, SkipRow, utcnow
@@ -72,9 +71,7 @@ def test_migrations_build_the_schema_on_a_real_file(tmp_path):
 
 def test_a_database_of_the_first_schema_upgrades_with_its_experiments(tmp_path):
     url = f"sqlite:///{tmp_path / 'dapper.db'}"
-    cfg = Config()
-    cfg.set_main_option("script_location", str(ALEMBIC_DIR))
-    cfg.set_main_option("sqlalchemy.url", url)
+    cfg = alembic_config(url)
     command.upgrade(cfg, "0001")
     con = sqlite3.connect(tmp_path / "dapper.db")
     con.execute(
@@ -95,9 +92,7 @@ def test_a_leased_query_survives_the_lease_table_migration_up_and_down(tmp_path)
     """0005 moves each query's one lease to its own row and back, and keeps every label and skip: SQLite rebuilds
     the queries table, whose old copy takes the rows that reference it along when it is dropped."""
     url = f"sqlite:///{tmp_path / 'dapper.db'}"
-    cfg = Config()
-    cfg.set_main_option("script_location", str(ALEMBIC_DIR))
-    cfg.set_main_option("sqlalchemy.url", url)
+    cfg = alembic_config(url)
     command.upgrade(cfg, "0004")
     con = sqlite3.connect(tmp_path / "dapper.db")
     stamp = "'2026-12-01 00:00:00.000000'"

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from light_cli import run_light
 
 
 def _dapper(*args: str) -> subprocess.CompletedProcess:
@@ -124,16 +125,7 @@ def test_report_over_logs_alone_needs_no_training_stack(tmp_path):
     run = tmp_path / "runs" / "dapper_medium_s0"
     shutil.copytree(Path(__file__).parents[2] / "docs" / "results" / "ties" / "logs" / "dapper_medium_s0", run)
     out = tmp_path / "report"
-    code = (
-        "import sys\n"
-        "from server.cli import main\n"
-        f"code = main(['report', {str(run)!r}, '--out', {str(out)!r}])\n"
-        "print(sorted(m for m in ('torch', 'mujoco', 'trainer.loop.experiment') if m in sys.modules))\n"
-        "sys.exit(code)"
-    )
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    *listing, loaded = proc.stdout.strip().splitlines()
+    listing, loaded = run_light(["report", str(run), "--out", str(out)])
     assert loaded == "[]", loaded
     figures = ("ex1a", "ex1b", "ex3", "threshold", "calculation_time", "d_pref_curve")
     for name in (f"{f}.png" for f in figures):

@@ -5,13 +5,12 @@ from __future__ import annotations
 
 import json
 import shutil
-import subprocess
-import sys
 from dataclasses import replace
 from pathlib import Path
 
 import pytest
 from campaign_runs import TINY, logs
+from light_cli import run_light
 
 from trainer.campaign.engine import Job, run_plan
 from trainer.campaign.spec import load_campaign
@@ -152,16 +151,7 @@ def test_the_report_comes_from_logs_alone_without_the_training_stack(tmp_path):
         if stored.exists():
             shutil.copytree(stored, campaign.folder(plan))
             (campaign.folder(plan) / STAMP).write_text(json.dumps({"code": code, "threads": 2, "starts": 1}))
-    program = (
-        "import sys\n"
-        "from server.cli import main\n"
-        f"code = main(['campaign', 'report', {str(path)!r}])\n"
-        "print(sorted(m for m in ('torch', 'mujoco', 'trainer.loop.experiment') if m in sys.modules))\n"
-        "sys.exit(code)"
-    )
-    proc = subprocess.run([sys.executable, "-c", program], capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    *listing, loaded = proc.stdout.strip().splitlines()
+    listing, loaded = run_light(["campaign", "report", str(path)])
     assert loaded == "[]"
     report = tmp_path / "out" / "report"
     for figure in ("ex1a", "ex1b", "ex3", "threshold", "calculation_time", "d_pref_curve"):

@@ -22,11 +22,11 @@ from __future__ import annotations
 
 import itertools
 import re
-import tomllib
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
 from trainer.annotators import parse_threshold
+from trainer.features.tasks import load_toml
 from trainer.loop.config import OPTIONS, ExperimentConfig, variant
 from trainer.loop.runs import threshold_label
 
@@ -85,12 +85,7 @@ class Campaign:
 
 def load_campaign(path: Path, out: Path | None = None) -> Campaign:
     """The campaign in ``path``, its runs in ``out`` (default: the file's ``out``, else ``runs/<file stem>``)."""
-    try:
-        data = tomllib.loads(path.read_text())
-    except OSError as err:
-        raise ValueError(f"cannot read campaign file {path}: {err.strerror}") from None
-    except tomllib.TOMLDecodeError as err:
-        raise ValueError(f"{path} is not valid TOML: {err}") from None
+    data = load_toml(path, "campaign")
     unknown = sorted(set(data) - set(TOP_KEYS))
     if unknown:
         raise ValueError(f"{path}: unknown key {unknown[0]!r}; a campaign file has {', '.join(TOP_KEYS)}")

@@ -104,15 +104,20 @@ def custom_task(name: str, targets: dict) -> Task:
     return Task(name.strip(), checked)
 
 
+def load_toml(path: Path, kind: str) -> dict:
+    """A TOML file's table; a ValueError naming the ``kind`` of file and the path (and TOML's line) otherwise."""
+    try:
+        return tomllib.loads(path.read_text())
+    except OSError as err:
+        raise ValueError(f"cannot read {kind} file {path}: {err.strerror}") from None
+    except tomllib.TOMLDecodeError as err:
+        raise ValueError(f"{path} is not valid TOML: {err}") from None
+
+
 def load_task_file(path: Path) -> Task:
     """A task file (TOML): ``name = "..."`` and a ``[targets]`` table of feature = f* in table units
     (docs/tasks.md). Errors name the file and the field."""
-    try:
-        data = tomllib.loads(path.read_text())
-    except OSError as err:
-        raise ValueError(f"cannot read task file {path}: {err.strerror}") from None
-    except tomllib.TOMLDecodeError as err:
-        raise ValueError(f"{path} is not valid TOML: {err}") from None
+    data = load_toml(path, "task")
     unknown = sorted(set(data) - {"name", "description", "targets"})
     if unknown:
         raise ValueError(f"{path}: unknown field {unknown[0]!r}; a task file has name, description and [targets]")

@@ -50,12 +50,17 @@ def make_engine(url: str) -> Engine:
     return create_engine(url, pool_pre_ping=True)
 
 
-def migrate(url: str) -> None:
-    """Bring the database at ``url`` to the newest schema (creating it if needed)."""
+def alembic_config(url: str) -> Config:
+    """Alembic's configuration for the database at ``url`` with the project's migrations (no alembic.ini)."""
     cfg = Config()
     cfg.set_main_option("script_location", str(ALEMBIC_DIR))
     cfg.set_main_option("sqlalchemy.url", url)
-    command.upgrade(cfg, "head")
+    return cfg
+
+
+def migrate(url: str) -> None:
+    """Bring the database at ``url`` to the newest schema (creating it if needed)."""
+    command.upgrade(alembic_config(url), "head")
 
 
 class Database:
