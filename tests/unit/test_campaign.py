@@ -4,7 +4,12 @@ report from logs alone, and collecting the logs to commit."""
 from __future__ import annotations
 
 import json
+import os
 import shutil
+import socket
+import subprocess
+import sys
+import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -14,7 +19,7 @@ from light_cli import run_light
 
 from trainer.campaign.engine import Job, run_plan
 from trainer.campaign.spec import load_campaign
-from trainer.campaign.state import STAMP, State
+from trainer.campaign.state import STALE_S, STAMP, State, heartbeat_fresh
 from trainer.campaign.status import hours_left, rate, read_states, status_table
 from trainer.campaign.version import code_version
 from trainer.cli import main
@@ -217,3 +222,17 @@ def test_collect_copies_the_logs_to_commit_and_leaves_models_and_other_code_behi
     assert (tmp_path / "all" / other / "iterations.jsonl").exists()
     assert main(["campaign", "collect", str(path), "--to", str(campaign.out)]) == 2
     assert "is the campaign's own folder" in capsys.readouterr().err
+
+
+def test_a_heartbeat_whose_process_died_on_this_host_does_not_hold_its_run():
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    here, now = socket.gethostname(), time.time()
+
+    def beat(host: str, pid: int, age: float = 0.0) -> dict:
+        return {"owner": "o", "host": host, "pid": pid, "time": now - age}
+
+    assert heartbeat_fresh(beat(here, os.getpid()))
+    assert not heartbeat_fresh(beat(here, int(dead.stdout)))  # a killed `campaign run` can be resumed at once
+    assert heartbeat_fresh(beat(here + "-elsewhere", int(dead.stdout)))  # another host's pids are not ours to see
+    assert not heartbeat_fresh(beat(here + "-elsewhere", os.getpid(), age=STALE_S))
+    assert not heartbeat_fresh(None)

@@ -4,12 +4,16 @@ alone because another code version (or no campaign, or another configuration) ma
 Besides the run's own logs a campaign keeps two files in each folder: ``campaign.json`` (the code version that
 made the run, the physics threads of its last start, how often it was started) and ``heartbeat.json`` (who runs it
 now: owner, host, pid, time), which the running process rewrites as it goes and removes when it stops. A
-heartbeat older than ``STALE_S`` is a process that died without removing it.
+heartbeat older than ``STALE_S``, or one whose process is gone from this host, is a process that died without
+removing it (a `campaign run` stopped with Ctrl-C or kill leaves its run's heartbeat behind, and waiting five
+minutes before that run can be resumed here helps no one).
 """
 
 from __future__ import annotations
 
 import json
+import os
+import socket
 import time
 from dataclasses import dataclass
 from enum import StrEnum
@@ -79,7 +83,22 @@ def finished(summary: dict, cfg: ExperimentConfig) -> bool:
 
 
 def heartbeat_fresh(beat: dict | None, now: float | None = None) -> bool:
-    return beat is not None and (now if now is not None else time.time()) - beat.get("time", 0.0) < STALE_S
+    if beat is None or (now if now is not None else time.time()) - beat.get("time", 0.0) >= STALE_S:
+        return False
+    return beat.get("host") != socket.gethostname() or _alive(beat.get("pid"))
+
+
+def _alive(pid: object) -> bool:
+    """Whether a process of this host has that pid (one of another user's counts: it may be the run's)."""
+    if not isinstance(pid, int) or pid <= 0:
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 def read_state(plan: RunPlan, folder: Path, code: str, now: float | None = None) -> RunState:
