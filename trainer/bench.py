@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from trainer.campaign.version import code_version
 from trainer.features.tasks import FEATURES, get_task, task_or_file
 from trainer.rl.config import TrainingConfig, get_preset
 from trainer.rl.evaluate import evaluate_policy
@@ -130,6 +131,7 @@ RUN_FIELDS = (
     "throughput_ratio",
     "command",
     "versions",
+    "code",
 )
 
 
@@ -141,6 +143,7 @@ def precision_run(
     task = task_or_file(task_name)
     out["feature_errors"] = {n: round(abs(out["features"][n] - task.targets[n]), 4) for n in task.feature_names}
     out["learner"] = get_preset(preset).learner
+    out["code"] = code_version()
     return {k: out[k] for k in RUN_FIELDS}
 
 
@@ -179,7 +182,7 @@ _UNITS = {f.name: f.unit for f in FEATURES}
 
 def precision_markdown(runs: list[dict], summary: dict[str, dict], setting: tuple) -> str:
     """The summary table (one row per task, over the runs of ``setting``) and every run, one row each."""
-    preset, iterations, reward, per = setting
+    preset, iterations, reward, per, code = setting
     lines = [
         "# Precision with the perfect reward",
         "",
@@ -189,7 +192,8 @@ def precision_markdown(runs: list[dict], summary: dict[str, dict], setting: tupl
         ),
         "",
         f"Summary: preset {preset}, J = {iterations}, reward {reward}"
-        + (f", {per} episodes per candidate." if per else "."),
+        + (f", {per} episodes per candidate" if per else "")
+        + f", code version {code}.",
         "",
         "| task | seeds | d_pref median | d_pref worst | feature errors, median (worst) | satisfaction worst | "
         "falls worst | wall_s median | env steps/s | raw steps/s | targets |",
@@ -209,8 +213,8 @@ def precision_markdown(runs: list[dict], summary: dict[str, dict], setting: tupl
     lines += [
         "",
         "| task | seed | learner | reward | episodes per candidate | J | d_pref | features | satisfaction | falls | "
-        "wall_s | env steps/s | raw steps/s | ratio |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "wall_s | env steps/s | raw steps/s | ratio | code |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in runs:
         features = ", ".join(f"{r['features'][n]}" for n in r["feature_errors"])
@@ -218,7 +222,7 @@ def precision_markdown(runs: list[dict], summary: dict[str, dict], setting: tupl
             f"| {r['task']} | {r['seed']} | {r['learner']} | {r['reward']} | {r['episodes_per_candidate'] or '-'} | "
             f"{r['iterations']} | {r['d_pref']:.4f} | {features} | "
             f"{r['constraint_satisfaction']:.2f} | {r['fall_rate']:.2f} | {r['wall_s']} | {r['env_steps_per_s']:.0f} | "
-            f"{r['raw_rollout_steps_per_s']:.0f} | {r['throughput_ratio']:.2f} |"
+            f"{r['raw_rollout_steps_per_s']:.0f} | {r['throughput_ratio']:.2f} | {r['code'] or '-'} |"
         )
     return "\n".join(lines) + "\n"
 
@@ -234,19 +238,23 @@ def bench_precision(
     """Every task x seed on the perfect reward; ``precision.json`` and ``precision.md`` in ``out_dir``.
 
     Runs already in ``precision.json`` (same task, seed and setting: preset, iterations, reward, episodes per
-    candidate) are kept, so an interrupted benchmark resumes; the files are rewritten after every run.
+    candidate, code version) are kept, so an interrupted benchmark resumes; the files are rewritten after every
+    run. The code version (``trainer.campaign.version``) is part of the setting because a change of the controller
+    or the learner changes every figure: without it, re-running the benchmark after such a change kept the old
+    rows and measured nothing.
     """
     names = [get_task(t).name for t in tasks]  # a bad name fails before anything runs
     cfg = get_preset(preset, num_iterations=iterations)
     reward = reward or perfect_reward_kind(cfg.learner)
     target_reward(get_task(names[0]), reward)  # and so does a bad reward
-    setting = (preset, cfg.num_iterations, reward, _episodes_per_candidate(cfg))
+    setting = (preset, cfg.num_iterations, reward, _episodes_per_candidate(cfg), code_version())
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / "precision.json"
     runs: list[dict] = json.loads(path.read_text())["runs"] if path.exists() else []
     for r in runs:  # rows written before these fields existed: the dense reward, one episode per candidate
         r.setdefault("reward", "step")
         r.setdefault("episodes_per_candidate", 1 if r["learner"] == "command" else None)
+        r.setdefault("code", None)  # and before the code version was recorded
 
     def done(task: str, seed: int) -> bool:
         return any((r["task"], r["seed"]) == (task, seed) and _setting(r) == setting for r in runs)
@@ -261,22 +269,23 @@ def bench_precision(
 
 
 def _setting(run: dict) -> tuple:
-    return run["preset"], run["iterations"], run["reward"], run["episodes_per_candidate"]
+    return run["preset"], run["iterations"], run["reward"], run["episodes_per_candidate"], run["code"]
 
 
 def _write_precision(
     runs: list[dict], tasks: list[str], seeds: list[int], setting: tuple, out_dir: Path
 ) -> dict[str, dict]:
     """Rewrite both files: every run kept, the summary over this call's tasks, seeds and setting."""
-    runs.sort(key=lambda r: (*_setting(r)[:3], r["episodes_per_candidate"] or 0, r["task"], r["seed"]))
+    runs.sort(key=lambda r: (*_setting(r)[:3], r["episodes_per_candidate"] or 0, r["code"] or "", r["task"], r["seed"]))
     chosen = [r for r in runs if r["task"] in tasks and r["seed"] in seeds and _setting(r) == setting]
     summary = precision_summary(sorted(chosen, key=lambda r: (tasks.index(r["task"]), r["seed"])))
-    preset, iterations, reward, per = setting
+    preset, iterations, reward, per, code = setting
     payload = {
         "preset": preset,
         "iterations": iterations,
         "reward": reward,
         "episodes_per_candidate": per,
+        "code": code,
         "targets": PRECISION_TARGETS,
         "summary": summary,
         "runs": runs,

@@ -63,7 +63,9 @@ def test_bench_precision_writes_both_files_with_every_field_and_resumes(tmp_path
         "throughput_ratio",
         "command",
         "versions",
+        "code",
     }
+    assert run["code"] == saved["code"] and len(run["code"]) == 12  # a changed controller is measured anew
     assert len(run["command"]) == 10
     assert (run["reward"], run["episodes_per_candidate"]) == ("episode", 2)  # the command search's own defaults
     assert set(run["feature_errors"]) == {"body_height", "body_incline"}

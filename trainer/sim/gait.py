@@ -28,6 +28,7 @@ import numpy as np
 
 from trainer.sim.kinematics import (
     GEOMETRY,
+    leg_fk,
     leg_ik,
     leg_jacobian,
     quat_to_mat,
@@ -115,6 +116,14 @@ class GaitControllerConfig:
     leg acts as a strut, so a foot ahead of its hip brakes the trunk and one behind it pushes, by about
     f_z x_foot / h_hip. It removes most of a trot's lateral sway and widens the range of commands that walk
     within the velocity budgets."""
+    touchdown_share: tuple[float, float] = (1.0, 1.3)
+    """Least normal force of a front and a hind clock-stance leg whose foot is still above the ground, as a share
+    of the stance legs' weight share. Until it lands, that force only stretches the leg toward the ground, and the
+    pitch and roll terms took it from the foot on the diagonal's high side, which then landed later still; the
+    hind share above the front's centres the diagonal pair's touchdowns (docs/benchmarks.md, what the target asks
+    of a trot)."""
+    touchdown_clearance: float = 0.005
+    """A foot centre higher than this above the foot radius counts as not yet on the ground [m]."""
 
 
 COMMAND_NAMES = (
@@ -298,6 +307,10 @@ class GaitController:
         fz = share * f_total[:, None]
         fz += m_pitch[:, None] * hx_c / hx_norm
         fz += m_roll[:, None] * hy_c / hy_norm
+        foot_height = height[:, None] + rotate(rot, geo.haa + leg_fk(q.reshape(n, 4, 3)))[..., 2]
+        airborne = stance & (foot_height > geo.foot_radius + c.touchdown_clearance)
+        floor = np.repeat(np.asarray(c.touchdown_share), 2) * share * c.mass * c.gravity
+        fz = np.where(airborne, np.maximum(fz, floor), fz)
         fz = np.clip(fz, 0.0, 2.0 * c.mass * c.gravity) * stance
         # A yaw moment from opposite lateral pushes of front and hind feet drives the yaw rate to the heading
         # loop's; position sweeps alone turn the robot well short of the commanded rate (docs/benchmarks.md).
