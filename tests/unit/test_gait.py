@@ -79,3 +79,25 @@ def test_pendulum_compensation_reduces_the_long_cycle_sway():
     # On by default. With the tuned gains the lateral speed's spread at a 0.5 s cycle is 0.057 against 0.068 m/s
     # without it (steps outside the 0.2 m/s margin 0.3 % against 0.9 %).
     assert _lateral_speed_sd({}) < 0.9 * _lateral_speed_sd({"pendulum_compensation": 0.0})
+
+
+def _fl_rr(overrides: dict, seed: int, n: int = 64, steps: int = 128) -> float:
+    """Mean FL-RR phase feature [%] of n robots trotting at a 0.5 s cycle (its target is 0)."""
+    with QuadrupedEnv(n, episode_length=steps, seed=seed, gait_overrides=overrides) as env:
+        a = np.zeros((n, N_GAIT_ACTIONS))
+        a[:, 2] = 0.25
+        alive, feats = np.ones(n, dtype=bool), []
+        for _ in range(steps):
+            batch = env.step(a)
+            feats.append(np.where(alive[:, None], batch.features, np.nan))
+            alive &= ~batch.done
+    return float(np.nanmean(policy_features(np.stack(feats, axis=1))[:, 5]))
+
+
+def test_the_touchdown_floor_lands_the_diagonal_pair_closer_together():
+    # A stance leg whose foot is still in the air keeps at least its weight share of force: the pitch and roll terms
+    # had taken it from the diagonal's high-side foot, which then landed later still. Measured here: FL-RR 3.0 / 3.1 %
+    # with the floor against 4.5 / 4.0 % without it on seeds 1 / 2.
+    with_floor = np.mean([_fl_rr({}, seed) for seed in (1, 2)])
+    without = np.mean([_fl_rr({"touchdown_share": (0.0, 0.0)}, seed) for seed in (1, 2)])
+    assert with_floor < 0.85 * without
