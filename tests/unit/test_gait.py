@@ -10,9 +10,11 @@ from trainer.sim.env import QuadrupedEnv
 from trainer.sim.gait import N_GAIT_ACTIONS
 
 
-def _walk(action: dict[int, float], steps: int = 128, n: int = 32) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _walk(
+    action: dict[int, float], steps: int = 128, n: int = 32, seed: int = 1, overrides: dict | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per-episode features, mean forward speed and falls of n robots holding a constant action."""
-    with QuadrupedEnv(n, episode_length=steps, seed=1) as env:
+    with QuadrupedEnv(n, episode_length=steps, seed=seed, gait_overrides=overrides) as env:
         a = np.zeros((n, N_GAIT_ACTIONS))
         for i, v in action.items():
             a[:, i] = v
@@ -81,17 +83,10 @@ def test_pendulum_compensation_reduces_the_long_cycle_sway():
     assert _lateral_speed_sd({}) < 0.9 * _lateral_speed_sd({"pendulum_compensation": 0.0})
 
 
-def _fl_rr(overrides: dict, seed: int, n: int = 64, steps: int = 128) -> float:
-    """Mean FL-RR phase feature [%] of n robots trotting at a 0.5 s cycle (its target is 0)."""
-    with QuadrupedEnv(n, episode_length=steps, seed=seed, gait_overrides=overrides) as env:
-        a = np.zeros((n, N_GAIT_ACTIONS))
-        a[:, 2] = 0.25
-        alive, feats = np.ones(n, dtype=bool), []
-        for _ in range(steps):
-            batch = env.step(a)
-            feats.append(np.where(alive[:, None], batch.features, np.nan))
-            alive &= ~batch.done
-    return float(np.nanmean(policy_features(np.stack(feats, axis=1))[:, 5]))
+def _fl_rr(overrides: dict, seed: int) -> float:
+    """Mean FL-RR phase feature [%] of 64 robots trotting at a 0.5 s cycle (its target is 0)."""
+    features, _, _ = _walk({2: 0.25}, n=64, seed=seed, overrides=overrides)
+    return float(np.nanmean(features[:, 5]))
 
 
 def test_the_touchdown_floor_lands_the_diagonal_pair_closer_together():

@@ -89,7 +89,7 @@ def heartbeat_fresh(beat: dict | None, now: float | None = None) -> bool:
 
 
 def _alive(pid: object) -> bool:
-    """Whether a process of this host has that pid (one of another user's counts: it may be the run's)."""
+    """Whether this host has a process with that pid (one this user may not signal counts: it may be the run's)."""
     if not isinstance(pid, int) or pid <= 0:
         return True
     try:
