@@ -27,14 +27,17 @@ def chromium_path() -> str | None:
 
 
 def on_screen(platform, eid: int) -> dict:
-    """The query the page shows: one annotator, so the oldest leased one (after an undo, two are leased). Right
-    after an answer the page may not have asked for its next query yet: wait for its lease."""
+    """The query the page shows: one annotator, so the one leased query (an undo hands back the one shown after
+    the undone answer). Right after an answer the page may not have asked for its next query yet: wait for its
+    lease."""
 
     def leased() -> list[dict]:
         url = f"/api/v1/experiments/{eid}/queries"
         return platform.http.get(url, params={"status": "leased"}, headers=AUTH).json()
 
-    return min(wait_until(leased, timeout=10, what=f"a query leased in experiment {eid}"), key=lambda q: q["id"])
+    held = wait_until(leased, timeout=10, what=f"a query leased in experiment {eid}")
+    assert len(held) == 1, f"one annotator holds {len(held)} queries: {[q['id'] for q in held]}"
+    return held[0]
 
 
 def query(platform, eid: int, qid: int) -> dict:

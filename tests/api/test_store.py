@@ -20,7 +20,7 @@ from trainer.store.annotator import DatabaseAnnotator
 from trainer.store.choices import canonical_label
 from trainer.store.db import alembic_config
 from trainer.store.errors import Conflict, Forbidden, InvalidInput, NotFound, StoreError
-from trainer.store.labels import lease_next_query, query_status, submit_label, undo_label
+from trainer.store.labels import lease_next_query, query_status, skip_query, submit_label, undo_label
 from trainer.store.models import Base, LeaseRow, SkipRow, utcnow
 
 T = 16
@@ -262,6 +262,26 @@ def test_collect_waits_for_the_whole_batch_then_closes_it(db):
     assert ann.collect() == {10: 0.5, 11: 1.0 if left_is_x else 0.0}
     with pytest.raises(Conflict), db.session() as s:
         undo_label(s, ids[1], "ann")
+
+
+def test_after_an_undo_the_next_query_is_the_undone_one(db):
+    """The page asks for its next query after an undo: it must get the answer it undid back, even when the query
+    it was shown in between has a lower id (a skipped query that came back because nothing else was free)."""
+    exp = new_experiment(db)
+    DatabaseAnnotator(db, exp, seed=0).request(queries(2))
+    with db.session() as s:
+        skipped = lease_next_query(s, exp, "ann", 60).id
+        skip_query(s, skipped, "ann")
+    with db.session() as s:
+        answered = lease_next_query(s, exp, "ann", 60).id
+        submit_label(s, answered, "ann", "left")
+    with db.session() as s:
+        assert lease_next_query(s, exp, "ann", 60).id == skipped < answered
+    with db.session() as s:
+        undo_label(s, answered, "ann")
+    with db.session() as s:
+        assert lease_next_query(s, exp, "ann", 60).id == answered
+        assert query_status(s.get(QueryRow, skipped)) == "pending"
 
 
 def test_undo_only_ones_own_answer(db):

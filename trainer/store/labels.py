@@ -202,7 +202,9 @@ def submit_label(
 
 def undo_label(session: Session, query_id: int, annotator_name: str, lease_seconds: float = 300.0) -> QueryRow:
     """Delete one's own label while its batch is still open (the worker has not taken it); the query goes back
-    to being leased to them, in the place their label held."""
+    to being leased to them, in the place their label held. The query they were shown after that answer is handed
+    back: ``lease_next_query`` returns a held lease first, so with two held it could return the other one and the
+    annotator would not see the answer they undid."""
     query = _locked_query(session, query_id)
     if not query.labels:
         raise NotFound(f"query {query_id} has no answer to undo")
@@ -215,6 +217,17 @@ def undo_label(session: Session, query_id: int, annotator_name: str, lease_secon
     query.labels.remove(mine)
     session.delete(mine)
     query.status = "pending"
+    shown = session.scalars(
+        select(LeaseRow)
+        .join(QueryRow, QueryRow.id == LeaseRow.query_id)
+        .where(
+            QueryRow.experiment_id == query.experiment_id,
+            LeaseRow.annotator_id == annotator.id,
+            LeaseRow.query_id != query.id,
+        )
+    )
+    for lease in shown:
+        lease.query.leases.remove(lease)  # delete-orphan: the row goes with it
     return lease_query(query, annotator, lease_seconds)
 
 
