@@ -164,10 +164,17 @@ def test_the_report_comes_from_logs_alone_without_the_training_stack(tmp_path):
     # The numbers docs/results/README.md gives for these runs; the simulated annotator is never wrong.
     table = (report / "results.md").read_text()
     assert f"8 of 10 runs (5 finished), code version {code}" in table  # three baselines stopped at 200 of 500 labels
-    rows = [line.split(" | ")[2:] for line in table.splitlines() if line.startswith("| ex1 | posture |")]
+    results, by_pair = table.split("## Decided labels by pair")
+    rows = [line.split(" | ")[2:] for line in results.splitlines() if line.startswith("| ex1 | posture |")]
     assert rows == [
         ["baseline", "medium", "4", "1/4", "≥ 190 ± 17", "0.00 ± 0.00", "0.105 ± 0.096", "1.00 ± 0.00 |"],
         ["dapper", "medium", "4", "4/4", "88 ± 51", "0.61 ± 0.07", "0.016 ± 0.004", "1.00 ± 0.00 |"],
+    ]
+    # Which pairs carried the decided labels: DAPPER's against its seed policies, never two learned ones.
+    pairs = [line.split(" | ")[2:] for line in by_pair.splitlines() if line.startswith("| ex1 | posture |")]
+    assert pairs == [
+        ["baseline", "medium", "4", "0/0", "0/0", "1/770", "0.312 |"],
+        ["dapper", "medium", "4", "11/40", "230/301", "0/49", "0.164 |"],
     ]
     assert "- posture/baseline_medium_s4: no finished iteration" in table
     assert "skipped posture/baseline_medium_s4: no finished iteration" in listing

@@ -18,8 +18,16 @@ from trainer.campaign.spec import Campaign
 from trainer.campaign.state import finished, left_out, read_json
 from trainer.loop.config import read_jsonl
 from trainer.loop.report import write_report
-from trainer.loop.runs import Run, load_runs, threshold_label
+from trainer.loop.runs import Run, by_key, load_runs, policy_kind, threshold_label
 
+PAIRS = (("seed", "seed"), ("seed", "learned"), ("learned", "learned"))
+PAIRS_HEADER = (
+    "\n## Decided labels by pair\n\nDecided of asked queries, summed over a group's runs, by the kinds of their two "
+    "policies (the loop's seed policies, or learned ones), and the largest d_pref difference of a learned pair: "
+    "a learned pair's decided label is what tells R_H about the region near f*.\n\n"
+    "| report | task | method | threshold | runs | seed–seed | seed–learned | learned–learned "
+    "| largest learned Δd_pref |\n|---|---|---|---|---|---|---|---|---|\n"
+)
 HEADER = (
     "| report | task | method | threshold | runs | converged | queries to converge | discrimination rate "
     "| min d_pref | label accuracy |\n|---|---|---|---|---|---|---|---|---|---|\n"
@@ -51,29 +59,29 @@ def write_campaign_report(campaign: Campaign, code: str | None, out: Path | None
                 groups[entry.report][cfg.task, cfg.preset].append(folder)
     if not groups:
         raise ValueError(f"{campaign.path}: no run in {campaign.out} to report ({len(skipped)} left out)")
-    written, sections, figures_skipped = [], [], {}
+    written, sections, pair_sections, figures_skipped = [], [], [], {}
     for report, by_task in groups.items():
         for (task, preset), folders in sorted(by_task.items()):
             name = report if len(by_task) == 1 else f"{report}_{task}" + (f"_{preset}" if preset != "fast" else "")
             drawn = write_report(folders, out / name)
             written += drawn.written
             figures_skipped |= {str(path): why for path, why in drawn.skipped.items()}
-            sections.append(_rows(name, task, load_runs(folders)))
+            runs = load_runs(folders)
+            sections.append(_rows(name, task, runs))
+            pair_sections.append(_pair_rows(name, task, runs))
     out.mkdir(parents=True, exist_ok=True)
     reported = [p for p in plans.values() if p.name not in skipped]
     done = sum(finished(read_json(campaign.folder(p) / "summary.json") or {}, p.cfg) for p in reported)
     counted = f"{len(reported)} of {len(plans)} runs ({done} finished)"
     intro = f"# {campaign.path.name}\n\n{counted}, code version {code or 'any'}; mean ± std over seeds.\n\n"
-    (out / "results.md").write_text(intro + HEADER + "".join(sections) + _notes(skipped))
+    tables = HEADER + "".join(sections) + PAIRS_HEADER + "".join(pair_sections)
+    (out / "results.md").write_text(intro + tables + _notes(skipped))
     return CampaignReport([*written, out / "results.md"], skipped | figures_skipped)
 
 
 def _rows(report: str, task: str, runs: list[Run]) -> str:
-    groups: dict[tuple[str, float], list[Run]] = defaultdict(list)
-    for run in runs:
-        groups[run.key].append(run)
     lines = []
-    for (label, threshold), group in sorted(groups.items()):
+    for (label, threshold), group in by_key(runs).items():
         converged = sum(bool(r.summary.get("converged")) for r in group)
         censored = "≥ " if converged < len(group) else ""
         rate = [r.iterations[-1].get("discriminable_rate_cumulative") for r in group]
@@ -84,6 +92,31 @@ def _rows(report: str, task: str, runs: list[Run]) -> str:
             f"| {_mean_std([label_accuracy(r.path) for r in group], '.2f')} |"
         )
     return "".join(line + "\n" for line in lines)
+
+
+def _pair_rows(report: str, task: str, runs: list[Run]) -> str:
+    lines = []
+    for (label, threshold), group in by_key(runs).items():
+        labels = {pair: [] for pair in PAIRS}
+        for run in group:
+            for pair, queries in pair_labels(run.path).items():
+                labels[pair] += queries
+        cells = " | ".join(f"{sum(d for d, _ in queries)}/{len(queries)}" for queries in labels.values())
+        gaps = [gap for _, gap in labels["learned", "learned"]]
+        largest = f"{max(gaps):.3f}" if gaps else "–"
+        lines.append(
+            f"| {report} | {task} | {label} | {threshold_label(threshold)} | {len(group)} | {cells} | {largest} |"
+        )
+    return "".join(line + "\n" for line in lines)
+
+
+def pair_labels(folder: Path) -> dict[tuple[str, str], list[tuple[bool, float]]]:
+    """Each query's (decided, |d_pref_x - d_pref_i|), by the kinds of its two policies (``PAIRS``)."""
+    out: dict[tuple[str, str], list[tuple[bool, float]]] = {pair: [] for pair in PAIRS}
+    for q in read_jsonl(folder / "queries.jsonl"):
+        kinds = sorted((policy_kind(q["policy_x"]), policy_kind(q["policy_i"])), reverse=True)  # seed first
+        out[kinds[0], kinds[1]].append((q["y"] != 0.5, abs(q["d_pref_x"] - q["d_pref_i"])))
+    return out
 
 
 def label_accuracy(folder: Path) -> float | None:

@@ -24,7 +24,7 @@ from trainer.features.tasks import FEATURE_INDEX, FEATURES
 from trainer.loop.config import ExperimentConfig, variant
 from trainer.loop.landscape import figure_reward_landscape
 from trainer.loop.methods import METHODS
-from trainer.loop.runs import VARIANT_NAMES, Run, load_runs, named, threshold_label
+from trainer.loop.runs import VARIANT_NAMES, Run, by_key, load_runs, named, threshold_label
 
 PHASES = ("policy_learning_s", "query_collection_s", "reward_update_s")
 LINE_STYLES = ("-", "--", ":", "-.")
@@ -36,13 +36,6 @@ def colour(label: str) -> str:
     if method not in METHODS:
         return "grey"
     return f"C{(list(METHODS).index(method) + (len(METHODS) if suffix else 0)) % 10}"
-
-
-def _groups(runs: list[Run]) -> dict[tuple[str, float], list[Run]]:
-    groups: dict[tuple[str, float], list[Run]] = defaultdict(list)
-    for r in runs:
-        groups[r.key].append(r)
-    return dict(sorted(groups.items()))
 
 
 def _stats(values: list[float]) -> tuple[float, float]:
@@ -64,7 +57,7 @@ def table(runs: list[Run]) -> str:
         "| iterations | s / iteration |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
-    for (method, threshold), group in _groups(runs).items():
+    for (method, threshold), group in by_key(runs).items():
         conv = [r for r in group if r.summary.get("converged")]
         q_mean, q_std = _stats([r.convergence_queries for r in group])
         d_mean, d_std = _stats([_discriminable(r) for r in group])
@@ -82,7 +75,7 @@ def table(runs: list[Run]) -> str:
 
 def _by_method(runs: list[Run]) -> dict[str, dict[float, list[Run]]]:
     out: dict[str, dict[float, list[Run]]] = defaultdict(dict)
-    for (method, threshold), group in _groups(runs).items():
+    for (method, threshold), group in by_key(runs).items():
         out[method][threshold] = group
     return out
 
@@ -224,7 +217,7 @@ def seconds_to_converge(run: Run) -> float | None:
 
 
 def figure_calculation_time(runs: list[Run], path: Path) -> None:
-    groups = _groups(runs)
+    groups = by_key(runs)
     labels = [f"{m}\n{threshold_label(t)}" for m, t in groups]
     fig = Figure(figsize=(max(8, 1.6 * len(labels)), 4))
     left, right = fig.subplots(1, 2)

@@ -7,6 +7,7 @@ stack. ``report`` and ``landscape`` read runs through it; ``sweep`` names run di
 from __future__ import annotations
 
 import json
+from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -24,6 +25,11 @@ VARIANT_NAMES = {
     "ppo_iterations": "J={}",
 }
 """How a figure's legend names the hyper-parameters of a variant (``trainer.loop.config.VARIANT_FIELDS``)."""
+
+
+def policy_kind(policy_id: str) -> str:
+    """ "seed" for the loop's seed policies (``seed-NN``, the archive's first entries), else "learned"."""
+    return "seed" if policy_id.startswith("seed-") else "learned"
 
 
 def threshold_label(value: float) -> str:
@@ -69,6 +75,14 @@ class Run:
         """Whether the run kept its trajectory banks (``policies/*.npz``), which refitting its R_H needs; runs
         kept as logs only (as in docs/results) have none."""
         return any((self.path / "policies").glob("*.npz"))
+
+
+def by_key(runs: list[Run]) -> dict[tuple[str, float], list[Run]]:
+    """Runs by method label and threshold (``Run.key``), sorted: one table row, or one curve, each."""
+    groups: dict[tuple[str, float], list[Run]] = defaultdict(list)
+    for run in runs:
+        groups[run.key].append(run)
+    return dict(sorted(groups.items()))
 
 
 def load_runs(paths: list[Path]) -> list[Run]:

@@ -11,6 +11,7 @@ from sqlalchemy import select
 from trainer.annotators.base import Query, aggregate
 from trainer.features.extractor import policy_features
 from trainer.features.tasks import named
+from trainer.loop.runs import policy_kind
 from trainer.store.db import Database
 from trainer.store.media import ExperimentMedia
 from trainer.store.models import ClipRow, ExperimentRow, PolicyRow, QueryRow, utcnow
@@ -53,11 +54,10 @@ class DatabaseAnnotator:
             select(PolicyRow).where(PolicyRow.experiment_id == self.experiment_id, PolicyRow.key == key)
         )
         if row is None:
-            kind = "seed" if key.startswith("seed-") else "learned"
             row = PolicyRow(
                 experiment_id=self.experiment_id,
                 key=key,
-                kind=kind,
+                kind=policy_kind(key),
                 iteration=iteration,
                 checkpoint=self.media.relative(self.media.checkpoint(key)) if self.media else "",
                 features={},
