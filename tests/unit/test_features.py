@@ -50,6 +50,21 @@ def test_diagonal_leg_landing_early_reads_as_its_circular_distance():
     assert run(seq)[-1, 3] == pytest.approx(48.0)
 
 
+def test_touchdowns_are_timed_at_the_physics_step():
+    # Four 5 ms physics steps per policy step: RR lands 5 ms after FL, or 5 ms before it, at a 0.5 s cycle. Timed
+    # at the policy step the pair would read 0 % or a whole step (4 %) apart, depending on where the step ends.
+    for rr_offset in (1, -1, 3):
+        fine = contacts(100, (0, 50, 50, rr_offset % 100), duty=0.5, n_steps=800)  # (T * 4, 4)
+        ex = FeatureExtractor(1, DT, FOOT_RADIUS)
+        for k in range(200):
+            step = fine[4 * k : 4 * k + 4][None]  # (1, 4 substeps, 4 feet)
+            args = np.array([(k + 1) * DT]), step, np.array([0.45]), np.array([0.0]), np.zeros((1, 4, 3))
+            last = ex.update(*args, np.zeros((1, 2)))[0]
+        assert last[2] == pytest.approx(0.5)
+        assert last[5] == pytest.approx(100.0 * abs(rr_offset) * 0.005 / 0.5)
+        assert last[3] == pytest.approx(50.0) and last[4] == pytest.approx(50.0)
+
+
 def test_quarter_offsets_crawl():
     # Lateral-sequence walk: FL, then RR at 25 %, FR at 50 %, RL at 75 %.
     seq = contacts(40, (0, 20, 30, 10), duty=0.75, n_steps=400)

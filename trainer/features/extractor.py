@@ -45,13 +45,31 @@ class FeatureExtractor:
         foot_pos: np.ndarray,
         velocity: np.ndarray,
     ) -> np.ndarray:
-        """Features (N, N_FEATURES) in table units at episode time ``time`` (N,) from foot contacts (N, 4), trunk
-        height and incline (N,), foot centres in the world (N, 4, 3) and the heading-frame velocity (N, 2)."""
+        """Features (N, N_FEATURES) in table units at episode time ``time`` (N,) from foot contacts at each physics
+        step of the policy step (N, S, 4; or (N, 4) for one), trunk height and incline (N,), foot centres in the
+        world (N, 4, 3) and the heading-frame velocity (N, 2).
+
+        A touchdown is timed at the physics step its foot first touched: timed at the policy step, a trot whose
+        diagonal feet land a few milliseconds apart reads as 0 or a whole 20 ms step apart, and because the gait's
+        clock runs in step with the policy steps the rounding does not average out (docs/benchmarks.md)."""
+        substeps = contact[:, None] if contact.ndim == 2 else contact
+        contact = substeps.any(axis=1)
+        first = np.argmax(substeps, axis=1)
+        touchdown_time = time[:, None] - self.dt * (1.0 - (first + 1) / substeps.shape[1])
         touchdown = contact & ~self.prev_contact & (self.air_steps >= self.min_air_steps)
         self.air_steps = np.where(contact, 0, self.air_steps + 1)
         self.prev_contact = contact.copy()
         state = StepState(
-            time, self.dt, contact, touchdown, height_m, incline_deg, foot_pos, self.foot_radius, velocity
+            time,
+            self.dt,
+            contact,
+            touchdown,
+            touchdown_time,
+            height_m,
+            incline_deg,
+            foot_pos,
+            self.foot_radius,
+            velocity,
         )
         columns = [np.asarray(m(state), dtype=np.float64).reshape(self.num_envs, -1) for m in self.measurements]
         out = np.concatenate(columns, axis=1)

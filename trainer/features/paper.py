@@ -43,16 +43,17 @@ class GaitTiming:
         self.phase[idx] = np.nan
 
     def __call__(self, state: StepState) -> np.ndarray:
-        time, touchdown = state.time, state.touchdown
+        time, touchdown = state.touchdown_time, state.touchdown
         fl = touchdown[:, 0]
-        self.cycle = np.where(fl & ~np.isnan(self.last_touchdown[:, 0]), time - self.last_touchdown[:, 0], self.cycle)
-        self.last_touchdown[:, 0] = np.where(fl, time, self.last_touchdown[:, 0])
+        since = time[:, 0] - self.last_touchdown[:, 0]
+        self.cycle = np.where(fl & ~np.isnan(self.last_touchdown[:, 0]), since, self.cycle)
+        self.last_touchdown[:, 0] = np.where(fl, time[:, 0], self.last_touchdown[:, 0])
         measured = ~np.isnan(self.cycle)
-        delay = (time - self.last_touchdown[:, 0]) / np.where(measured, self.cycle, 1.0) % 1.0
         for j in range(1, 4):
+            delay = (time[:, j] - self.last_touchdown[:, 0]) / np.where(measured, self.cycle, 1.0) % 1.0
             d = np.minimum(delay, 1.0 - delay) if PHASE_TARGET_IS_ZERO[j - 1] else delay
             self.phase[:, j - 1] = np.where(touchdown[:, j] & measured, 100.0 * d, self.phase[:, j - 1])
-            self.last_touchdown[:, j] = np.where(touchdown[:, j], time, self.last_touchdown[:, j])
+            self.last_touchdown[:, j] = np.where(touchdown[:, j], time[:, j], self.last_touchdown[:, j])
         return np.column_stack([self.cycle, self.phase])
 
 

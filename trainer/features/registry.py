@@ -60,6 +60,9 @@ class StepState:
     touchdown: np.ndarray
     """Feet that landed in this step after at least ``min_air_steps`` steps in the air (N, 4): the touchdowns that
     gait features count (a foot that chatters on landing does not register twice)."""
+    touchdown_time: np.ndarray
+    """Episode time [s] of the physics step at which each foot first touched in this step (N, 4); meaningful where
+    ``touchdown`` is set."""
     height_m: np.ndarray
     """Trunk height above the ground [m] (N,)."""
     incline_deg: np.ndarray

@@ -216,12 +216,13 @@ class QuadrupedEnv:
         v_head = rotate_back(rot_z(yaw), np.where(finite[:, None], qvel[:, 0:3], 0.0))
 
         touch = self.physics.sensordata.max(axis=1)
-        foot_contact = self.substep_contacts.any(axis=1)
+        substeps = self.substep_contacts
+        foot_contact = substeps.any(axis=1)
         body_touch = touch[:, 4:] > 1.0
         step_time = self.episode_step * self.dt
         feet = np.where(finite[:, None], qpos[:, 7:19], 0.0).reshape(-1, 4, 3)
         foot_pos = np.where(finite[:, None], qpos[:, 0:3], 0.0)[:, None, :] + rotate(rot, GEOMETRY.haa + leg_fk(feet))
-        features = self.extractor.update(step_time, foot_contact, height, np.degrees(-pitch), foot_pos, v_head[:, :2])
+        features = self.extractor.update(step_time, substeps, height, np.degrees(-pitch), foot_pos, v_head[:, :2])
 
         fell = ~finite | body_touch[:, 0] | (height < 0.12) | (rot[:, 2, 2] < 0.5)
         time_out = ~fell & (self.episode_step >= self.episode_length)
