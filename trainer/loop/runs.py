@@ -28,7 +28,7 @@ VARIANT_NAMES = {
 
 
 def policy_kind(policy_id: str) -> str:
-    """ "seed" for the loop's seed policies (``seed-NN``, the archive's first entries), else "learned"."""
+    """The kind of a policy by its id: "seed" for the loop's seed policies (``seed-NN``), else "learned"."""
     return "seed" if policy_id.startswith("seed-") else "learned"
 
 
