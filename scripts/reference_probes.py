@@ -1,0 +1,93 @@
+"""Would reference policies placed about d_disc from the current best move R_H's peak toward f*? An offline study.
+
+A run's logged labels (its ``queries.jsonl``) are refitted with R_H (ties included, as the loop does), and each
+round adds labels between the policy at R_H's peak and four reference policies, one each side of it along each
+task feature, then refits. Idealised on purpose, to bound what the idea can give: every trajectory is constant at
+its policy's mean features plus noise, the next policy lands exactly on R_H's peak, references land exactly where
+they are put, and the simulated annotator's threshold is known (a person's would be estimated, by D). The offset
+is a multiple of the feature change that moves d_pref by the threshold: ``calibrated`` (1.05, so that a pair is
+decided on the side away from f* and a tie on the side toward it), ``far`` (2.0, always decided) and ``near``
+(0.5, always a tie) as controls. Prints the d_pref of R_H's peak each round:
+
+    .venv/bin/python scripts/reference_probes.py docs/results/runs/posture/dapper_small_s2/queries.jsonl calibrated
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from trainer.annotators import THRESHOLDS, SimulatedAnnotator
+from trainer.annotators.base import Query
+from trainer.features import d_pref, get_task
+from trainer.features.tasks import FEATURE_HIGH, FEATURE_INDEX, FEATURE_LOW, FEATURES, unnamed
+from trainer.preference.reward_model import PreferencePairs, PreferenceRewardConfig, PreferenceRewardModel
+
+OFFSETS = {"calibrated": 1.05, "far": 2.0, "near": 0.5}
+T = 32
+"""Steps per synthetic trajectory."""
+NOISE = {"body_height": 0.5, "body_incline": 0.3}
+"""Per-step spread of the synthetic trajectories [table units], about what an episode of the fast preset shows."""
+
+
+def trajectory(mean: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    steps = np.repeat(mean[None], T, axis=0)
+    for name, sd in NOISE.items():
+        steps[:, FEATURE_INDEX[name]] += rng.normal(0.0, sd, T)
+    return steps
+
+
+def peak(model: PreferenceRewardModel, task_names: tuple[str, ...]) -> np.ndarray:
+    """The feature vector on a 161 x 161 grid over the task's two features (the rest at f*) where R_H is highest."""
+    first, second = (FEATURE_INDEX[n] for n in task_names)
+    a = np.linspace(FEATURE_LOW[first], FEATURE_HIGH[first], 161)
+    b = np.linspace(FEATURE_LOW[second], FEATURE_HIGH[second], 161)
+    grid = np.repeat(np.array([f.target for f in FEATURES])[None], len(a) * len(b), axis=0)
+    grid[:, first], grid[:, second] = np.repeat(a, len(b)), np.tile(b, len(a))
+    return grid[int(np.argmax(model.step_reward(grid)))]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("queries", type=Path)
+    parser.add_argument("mode", choices=sorted(OFFSETS))
+    parser.add_argument("--threshold", default="small", choices=sorted(THRESHOLDS))
+    parser.add_argument("--rounds", type=int, default=8)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    task, threshold = get_task("posture"), THRESHOLDS[args.threshold]
+    rng = np.random.default_rng(args.seed)
+    rows = [json.loads(line) for line in args.queries.read_text().splitlines()]
+    fx = [trajectory(unnamed(r["features_x"]), rng) for r in rows]
+    fi = [trajectory(unnamed(r["features_i"]), rng) for r in rows]
+    y = [r["y"] for r in rows]
+    annotator = SimulatedAnnotator(task, threshold)
+    per_threshold = {
+        n: threshold * np.sqrt(len(task.targets)) * (FEATURE_HIGH[k] - FEATURE_LOW[k])
+        for n, k in ((n, FEATURE_INDEX[n]) for n in task.feature_names)
+    }
+    found = []
+    for round_ in range(args.rounds):
+        model = PreferenceRewardModel(task, args.seed, PreferenceRewardConfig(ties=True))
+        model.fit(PreferencePairs(np.stack(fx), np.stack(fi), np.array(y)))
+        best = peak(model, task.feature_names)
+        found.append(float(d_pref(best, task)))
+        shown = ", ".join(f"{n} {best[FEATURE_INDEX[n]]:.2f}" for n in task.feature_names)
+        print(f"round {round_}: {len(y)} labels, R_H's peak at {shown}: d_pref {found[-1]:.4f}", flush=True)
+        for name, change in per_threshold.items():
+            for sign in (1.0, -1.0):
+                reference = best.copy()
+                reference[FEATURE_INDEX[name]] += sign * OFFSETS[args.mode] * change
+                for _ in range(2):
+                    a, b = trajectory(best, rng), trajectory(reference, rng)
+                    fx.append(a)
+                    fi.append(b)
+                    y.append(annotator.label(Query(len(y), round_, "best", 0, "reference", 0, a, b)))
+    print(f"{args.mode}: d_pref of R_H's peak by round {' '.join(f'{v:.4f}' for v in found)}")
+
+
+if __name__ == "__main__":
+    main()
