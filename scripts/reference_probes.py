@@ -23,7 +23,8 @@ import numpy as np
 from trainer.annotators import THRESHOLDS, SimulatedAnnotator
 from trainer.annotators.base import Query
 from trainer.features import d_pref, get_task
-from trainer.features.tasks import FEATURE_HIGH, FEATURE_INDEX, FEATURE_LOW, FEATURES, unnamed
+from trainer.features.tasks import FEATURE_HIGH, FEATURE_INDEX, FEATURE_LOW, unnamed
+from trainer.loop.landscape import reward_grid
 from trainer.preference.reward_model import PreferencePairs, PreferenceRewardConfig, PreferenceRewardModel
 
 OFFSETS = {"calibrated": 1.05, "far": 2.0, "near": 0.5}
@@ -38,16 +39,6 @@ def trajectory(mean: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     for name, sd in NOISE.items():
         steps[:, FEATURE_INDEX[name]] += rng.normal(0.0, sd, T)
     return steps
-
-
-def peak(model: PreferenceRewardModel, task_names: tuple[str, ...]) -> np.ndarray:
-    """The feature vector on a 161 x 161 grid over the task's two features (the rest at f*) where R_H is highest."""
-    first, second = (FEATURE_INDEX[n] for n in task_names)
-    a = np.linspace(FEATURE_LOW[first], FEATURE_HIGH[first], 161)
-    b = np.linspace(FEATURE_LOW[second], FEATURE_HIGH[second], 161)
-    grid = np.repeat(np.array([f.target for f in FEATURES])[None], len(a) * len(b), axis=0)
-    grid[:, first], grid[:, second] = np.repeat(a, len(b)), np.tile(b, len(a))
-    return grid[int(np.argmax(model.step_reward(grid)))]
 
 
 def main() -> None:
@@ -73,7 +64,8 @@ def main() -> None:
     for round_ in range(args.rounds):
         model = PreferenceRewardModel(task, args.seed, PreferenceRewardConfig(ties=True))
         model.fit(PreferencePairs(np.stack(fx), np.stack(fi), np.array(y)))
-        best = peak(model, task.feature_names)
+        points, values = reward_grid(model, task, size=161)
+        best = points[int(np.argmax(values))]
         found.append(float(d_pref(best, task)))
         shown = ", ".join(f"{n} {best[FEATURE_INDEX[n]]:.2f}" for n in task.feature_names)
         print(f"round {round_}: {len(y)} labels, R_H's peak at {shown}: d_pref {found[-1]:.4f}", flush=True)

@@ -5,14 +5,18 @@ it imports only when it draws, so that importing this module stays as light as t
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from matplotlib.figure import Figure
 
 from trainer.features.extractor import d_pref
-from trainer.features.tasks import FEATURE_INDEX, FEATURES
+from trainer.features.tasks import FEATURE_INDEX, FEATURES, Task
 from trainer.loop.config import ExperimentConfig
 from trainer.loop.runs import Run, threshold_label
+
+if TYPE_CHECKING:
+    from trainer.preference.reward_model import PreferenceRewardModel
 
 LANDSCAPE_PANELS = 16
 LANDSCAPE_GRID = 61
@@ -40,14 +44,7 @@ def figure_reward_landscape(runs: list[Run], path: Path) -> None:
         task = exp.task
         a, b = (task.feature_names * 2)[:2]
         spec_a, spec_b = FEATURES[FEATURE_INDEX[a]], FEATURES[FEATURE_INDEX[b]]
-        points = np.tile([f.target for f in FEATURES], (LANDSCAPE_GRID**2, 1))
-        for name, value in task.targets.items():
-            points[:, FEATURE_INDEX[name]] = value
-        va, vb = np.meshgrid(
-            np.linspace(spec_a.low, spec_a.high, LANDSCAPE_GRID), np.linspace(spec_b.low, spec_b.high, LANDSCAPE_GRID)
-        )
-        points[:, FEATURE_INDEX[a]], points[:, FEATURE_INDEX[b]] = va.ravel(), vb.ravel()
-        values = reward_model.step_reward(points)
+        points, values = reward_grid(reward_model, task)
         image = ax.imshow(
             values.reshape(LANDSCAPE_GRID, LANDSCAPE_GRID),
             origin="lower",
@@ -77,6 +74,22 @@ def figure_reward_landscape(runs: list[Run], path: Path) -> None:
     axes.flat[0].legend(fontsize=7, loc="lower left")
     fig.colorbar(image, ax=axes.ravel().tolist(), label="R_H (standardised over the box)")
     fig.savefig(path, dpi=110)
+
+
+def reward_grid(
+    reward_model: PreferenceRewardModel, task: Task, size: int = LANDSCAPE_GRID
+) -> tuple[np.ndarray, np.ndarray]:
+    """R_H's step reward on a size x size grid over the box of the task's first two features, every other
+    feature at f* (the table's default where the task sets none): the points (size^2, N_FEATURES), row by row
+    along the second feature, and their rewards. R_H's peak is ``points[argmax(values)]``."""
+    a, b = (task.feature_names * 2)[:2]
+    spec_a, spec_b = FEATURES[FEATURE_INDEX[a]], FEATURES[FEATURE_INDEX[b]]
+    points = np.tile([f.target for f in FEATURES], (size**2, 1))
+    for name, value in task.targets.items():
+        points[:, FEATURE_INDEX[name]] = value
+    va, vb = np.meshgrid(np.linspace(spec_a.low, spec_a.high, size), np.linspace(spec_b.low, spec_b.high, size))
+    points[:, FEATURE_INDEX[a]], points[:, FEATURE_INDEX[b]] = va.ravel(), vb.ravel()
+    return points, reward_model.step_reward(points)
 
 
 def _decided(run: Run) -> int:
