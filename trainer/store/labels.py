@@ -16,7 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from datetime import datetime, timedelta
 
-from sqlalchemy import func, select
+from sqlalchemy import Select, func, select
 from sqlalchemy.orm import Session
 
 from trainer.store.choices import CHOICES, canonical_label
@@ -82,13 +82,7 @@ def lease_next_query(
     it is answered, so a query nobody else takes must come back). None when nothing is waiting for them."""
     now = now or utcnow()
     annotator = get_annotator(session, annotator_name)
-    held = session.scalar(
-        select(LeaseRow)
-        .join(QueryRow, QueryRow.id == LeaseRow.query_id)
-        .where(QueryRow.experiment_id == experiment_id, LeaseRow.annotator_id == annotator.id)
-        .order_by(LeaseRow.query_id)
-        .limit(1)
-    )
+    held = session.scalar(_leases_held(experiment_id, annotator).order_by(LeaseRow.query_id).limit(1))
     if held is not None:
         return lease_query(held.query, annotator, lease_seconds, now)
     needed = labels_needed(session, experiment_id)
@@ -113,6 +107,15 @@ def lease_next_query(
     if query is None or not _make_room(query, needed, now):
         return None
     return lease_query(query, annotator, lease_seconds, now)
+
+
+def _leases_held(experiment_id: int, annotator: AnnotatorRow) -> Select[tuple[LeaseRow]]:
+    """The annotator's leases on the experiment's queries, as a statement to refine."""
+    return (
+        select(LeaseRow)
+        .join(QueryRow, QueryRow.id == LeaseRow.query_id)
+        .where(QueryRow.experiment_id == experiment_id, LeaseRow.annotator_id == annotator.id)
+    )
 
 
 def _make_room(query: QueryRow, needed: int, now: datetime) -> bool:
@@ -217,16 +220,7 @@ def undo_label(session: Session, query_id: int, annotator_name: str, lease_secon
     query.labels.remove(mine)
     session.delete(mine)
     query.status = "pending"
-    shown = session.scalars(
-        select(LeaseRow)
-        .join(QueryRow, QueryRow.id == LeaseRow.query_id)
-        .where(
-            QueryRow.experiment_id == query.experiment_id,
-            LeaseRow.annotator_id == annotator.id,
-            LeaseRow.query_id != query.id,
-        )
-    )
-    for lease in shown:
+    for lease in session.scalars(_leases_held(query.experiment_id, annotator).where(LeaseRow.query_id != query.id)):
         lease.query.leases.remove(lease)  # delete-orphan: the row goes with it
     return lease_query(query, annotator, lease_seconds)
 
