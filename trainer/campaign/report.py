@@ -9,7 +9,9 @@ that a table never averages seeds made by two versions.
 from __future__ import annotations
 
 from collections import defaultdict
+from collections.abc import Iterator
 from dataclasses import dataclass
+from itertools import combinations_with_replacement
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +22,9 @@ from trainer.loop.config import read_jsonl
 from trainer.loop.report import write_report
 from trainer.loop.runs import Run, by_key, load_runs, policy_kind, threshold_label
 
-PAIRS = (("seed", "seed"), ("seed", "learned"), ("learned", "learned"))
+KINDS = ("seed", "learned")
+"""The kinds of policy a query pairs (``trainer.loop.runs.policy_kind``), in the order the table lists them."""
+PAIRS = tuple(combinations_with_replacement(KINDS, 2))
 PAIRS_HEADER = (
     "\n## Decided labels by pair\n\nDecided of asked queries, summed over a group's runs, by the kinds of their two "
     "policies (the loop's seed policies, or learned ones), and the largest d_pref difference of a learned pair: "
@@ -79,15 +83,20 @@ def write_campaign_report(campaign: Campaign, code: str | None, out: Path | None
     return CampaignReport([*written, out / "results.md"], skipped | figures_skipped)
 
 
+def _groups(report: str, task: str, runs: list[Run]) -> Iterator[tuple[str, list[Run]]]:
+    """Each row's group of runs (one method label and threshold) with the row's first cells."""
+    for (label, threshold), group in by_key(runs).items():
+        yield f"| {report} | {task} | {label} | {threshold_label(threshold)} | {len(group)} ", group
+
+
 def _rows(report: str, task: str, runs: list[Run]) -> str:
     lines = []
-    for (label, threshold), group in by_key(runs).items():
+    for first, group in _groups(report, task, runs):
         converged = sum(bool(r.summary.get("converged")) for r in group)
         censored = "≥ " if converged < len(group) else ""
         rate = [r.iterations[-1].get("discriminable_rate_cumulative") for r in group]
         lines.append(
-            f"| {report} | {task} | {label} | {threshold_label(threshold)} | {len(group)} "
-            f"| {converged}/{len(group)} | {censored}{_mean_std([r.convergence_queries for r in group], '.0f')} "
+            f"{first}| {converged}/{len(group)} | {censored}{_mean_std([r.convergence_queries for r in group], '.0f')} "
             f"| {_mean_std(rate, '.2f')} | {_mean_std([min(it['d_pref'] for it in r.iterations) for r in group])} "
             f"| {_mean_std([label_accuracy(r.path) for r in group], '.2f')} |"
         )
@@ -96,7 +105,7 @@ def _rows(report: str, task: str, runs: list[Run]) -> str:
 
 def _pair_rows(report: str, task: str, runs: list[Run]) -> str:
     lines = []
-    for (label, threshold), group in by_key(runs).items():
+    for first, group in _groups(report, task, runs):
         labels = {pair: [] for pair in PAIRS}
         for run in group:
             for pair, queries in pair_labels(run.path).items():
@@ -104,9 +113,7 @@ def _pair_rows(report: str, task: str, runs: list[Run]) -> str:
         cells = " | ".join(f"{sum(d for d, _ in queries)}/{len(queries)}" for queries in labels.values())
         gaps = [gap for _, gap in labels["learned", "learned"]]
         largest = f"{max(gaps):.3f}" if gaps else "–"
-        lines.append(
-            f"| {report} | {task} | {label} | {threshold_label(threshold)} | {len(group)} | {cells} | {largest} |"
-        )
+        lines.append(f"{first}| {cells} | {largest} |")
     return "".join(line + "\n" for line in lines)
 
 
@@ -114,8 +121,8 @@ def pair_labels(folder: Path) -> dict[tuple[str, str], list[tuple[bool, float]]]
     """Each query's (decided, |d_pref_x - d_pref_i|), by the kinds of its two policies (``PAIRS``)."""
     out: dict[tuple[str, str], list[tuple[bool, float]]] = {pair: [] for pair in PAIRS}
     for q in read_jsonl(folder / "queries.jsonl"):
-        kinds = sorted((policy_kind(q["policy_x"]), policy_kind(q["policy_i"])), reverse=True)  # seed first
-        out[kinds[0], kinds[1]].append((q["y"] != 0.5, abs(q["d_pref_x"] - q["d_pref_i"])))
+        pair = tuple(sorted((policy_kind(q["policy_x"]), policy_kind(q["policy_i"])), key=KINDS.index))
+        out[pair].append((q["y"] != 0.5, abs(q["d_pref_x"] - q["d_pref_i"])))
     return out
 
 
