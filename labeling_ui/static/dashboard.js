@@ -113,9 +113,11 @@
         { name: "grid", color: "#888", kind: "cross", points: policies.filter((p) => p.kind === "grid").map((p) => point(p)) },
         { name: "reference", color: "#c0392b", kind: "cross",
           points: policies.filter((p) => p.kind === "reference").map((p) => point(p)) },
+        { name: "probe", color: "#e67e22", kind: "cross",
+          points: policies.filter((p) => p.kind === "probe").map((p) => point(p)) },
         { name: "learned", color: plots.ramp(1), kind: "dots",
           points: policies.filter((p) => p.kind === "learned").map((p) => point(p, plots.ramp(p.iteration / last))) },
-      ].filter((s) => (isStudy(experiment) ? ["grid", "reference"] : ["seed", "reference", "learned"]).includes(s.name)),
+      ].filter((s) => (isStudy(experiment) ? ["grid", "reference"] : ["seed", "reference", "probe", "learned"]).includes(s.name)),
       vlines: [{ at: targets[a], label: "f*" }],
       hlines: [{ at: targets[b] }],
     });

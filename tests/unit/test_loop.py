@@ -250,6 +250,12 @@ def test_bad_choices_are_named(field, value, message):
         ExperimentConfig(**{field: value}).validated()
 
 
+def test_threshold_probes_need_the_command_learner():
+    assert ExperimentConfig(method="dapper-probes", preset="tiny").validated().method == "dapper-probes"
+    with pytest.raises(ValueError, match="moves a command policy's gait commands; preset paper trains with ppo"):
+        ExperimentConfig(method="dapper-probes", preset="paper").validated()
+
+
 def test_paper_preset_cannot_be_seeded_with_gait_commands():
     assert ExperimentConfig(preset="paper").validated().seed_policies == 0
     with pytest.raises(ValueError, match="gait action space"):

@@ -208,7 +208,7 @@ class ExperimentConfig:
             raise ValueError("labels_per_query above 1 needs people to answer: use annotator human")
         if self.kind == "study":
             return replace(self, threshold=threshold, **study_settings(self))
-        return replace(self, threshold=threshold, **_resolved_seeds(self, get_preset(self.preset)))
+        return replace(self, threshold=threshold, **_resolved_seeds(self, _training(self)))
 
     @property
     def task_spec(self) -> Task:
@@ -228,6 +228,17 @@ class ExperimentConfig:
 
 OPTIONS = options_of(ExperimentConfig)
 """Every setting of an experiment, in the order the command line's help, the REST schema and the form list them."""
+
+
+def _training(cfg: ExperimentConfig) -> TrainingConfig:
+    """The run's preset; a ValueError where its method needs another learner."""
+    training = get_preset(cfg.preset)
+    if get_method(cfg.method).probes and training.learner != "command":
+        raise ValueError(
+            f"method {cfg.method} moves a command policy's gait commands; preset {cfg.preset} trains with "
+            f"{training.learner}: use preset fast or tiny"
+        )
+    return training
 
 
 def _resolved_seeds(cfg: ExperimentConfig, training: TrainingConfig) -> dict[str, int]:

@@ -142,7 +142,7 @@ class Experiment:
         asked = {frozenset((q["policy_x"], q["policy_i"])) for q in self.queries if not is_check(q)}
         rng = np.random.default_rng(self._seed("queries", i))
         queries, sample_info = self.query_maker.make(
-            self.archive, i, current, n, self.total_queries, rng, discriminator, asked
+            self.archive, i, current, n, self.total_queries, rng, discriminator, asked, self.queries
         )
         rows = self._answer(queries)
         t2 = time.perf_counter()

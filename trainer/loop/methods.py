@@ -23,6 +23,9 @@ class Method:
     """SURF: confident predictions on unlabelled pairs become labels."""
     crop: bool = False
     """SURF: temporal cropping of both sides of every training pair."""
+    probes: bool = False
+    """Up to half of every iteration's queries ask the new policy against probe policies placed about D's threshold
+    away from it along each task feature (``trainer.loop.probes``)."""
     description: str = ""
 
     @property
@@ -66,6 +69,14 @@ METHODS: dict[str, Method] = {
             "within-policy",
             None,
             description="PEBBLE: state-entropy pre-training, SAC, buffer relabelled after each reward update",
+        ),
+        Method(
+            "dapper-probes",
+            "fresh-ppo",
+            "policy-to-policy",
+            "discriminator",
+            probes=True,
+            description="DAPPER + threshold probes: probe policies one D-threshold either side of the new policy",
         ),
     )
 }

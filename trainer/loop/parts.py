@@ -9,6 +9,7 @@ from trainer.loop.config import ExperimentConfig
 from trainer.loop.diversity import DiscriminatorDiversity, DistanceDiversity, DiversityTerm, NoDiversity
 from trainer.loop.learners import LEARNERS, LearnerContext, PolicyLearner, SeedFn
 from trainer.loop.methods import Method
+from trainer.loop.probes import WithProbes
 from trainer.loop.queries import PolicyToPolicy, QueryMaker, WithinPolicy
 from trainer.loop.reward_update import RewardUpdate
 from trainer.preference.archive import PolicyArchive
@@ -33,6 +34,8 @@ def build_parts(
         query_maker: QueryMaker = PolicyToPolicy(
             QuerySampler(cfg.alpha), training, task, seed, cfg.seed_policies, cfg.seed_design
         )
+        if method.probes:
+            query_maker = WithProbes(query_maker, training, task, seed)
     else:
         query_maker = WithinPolicy(training, seed)
     diversity: DiversityTerm = NoDiversity()

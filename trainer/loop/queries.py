@@ -10,6 +10,7 @@ is known from the task's targets, asked to measure the annotators and never trai
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import Protocol
 
@@ -51,7 +52,11 @@ class QueryMaker(Protocol):
         rng: np.random.Generator,
         discriminator: Discriminator,
         asked: set[frozenset[str]],
-    ) -> tuple[list[Query], dict]: ...
+        labels: Sequence[dict],
+    ) -> tuple[list[Query], dict]:
+        """Up to ``n`` queries of iteration ``iteration`` with ``current`` (the new policy) on the i side, numbered
+        from ``first_id``, none of a pair in ``asked``; ``labels`` are the rows of every query labelled so far."""
+        ...
 
 
 class PolicyToPolicy:
@@ -119,6 +124,7 @@ class PolicyToPolicy:
         rng: np.random.Generator,
         discriminator: Discriminator,
         asked: set[frozenset[str]],
+        labels: Sequence[dict],
     ) -> tuple[list[Query], dict]:
         """Up to ``n`` queries, each against a partner that the sampler draws by D's verdict on it."""
         bank_i = archive.features(current)
@@ -130,7 +136,7 @@ class PolicyToPolicy:
         chosen = self.sampler.sample(candidates, probs, n, rng, current, asked)
         info = {"partner_d_mean": float(probs.mean()) if len(probs) else None}
         pairs = [(x, int(rng.integers(len(archive.features(x)))), int(rng.integers(len(bank_i)))) for x in chosen]
-        return _queries(archive, iteration, current, first_id, pairs), info
+        return pair_queries(archive, iteration, current, first_id, pairs), info
 
 
 class WithinPolicy:
@@ -166,15 +172,16 @@ class WithinPolicy:
         rng: np.random.Generator,
         discriminator: Discriminator,
         asked: set[frozenset[str]],
+        labels: Sequence[dict],
     ) -> tuple[list[Query], dict]:
         size = len(archive.features(current))
         first = rng.choice(size, size=n, replace=size < 2 * n)
         second = (first + rng.integers(1, size, size=n)) % size
         pairs = [(current, int(a), int(b)) for a, b in zip(first, second, strict=True)]
-        return _queries(archive, iteration, current, first_id, pairs), {}
+        return pair_queries(archive, iteration, current, first_id, pairs), {}
 
 
-def _queries(
+def pair_queries(
     archive: PolicyArchive, iteration: int, current: str, first_id: int, pairs: list[tuple[str, int, int]]
 ) -> list[Query]:
     """Queries from (x policy, x episode, i episode) triples, the current policy's episodes on the i side."""
@@ -273,9 +280,12 @@ class WithChecks:
         rng: np.random.Generator,
         discriminator: Discriminator,
         asked: set[frozenset[str]],
+        labels: Sequence[dict],
     ) -> tuple[list[Query], dict]:
         checks = int(round(self.share * n, 9))  # rounded down, past a float's error: 0.29 of 100 is 29
-        own, info = self.inner.make(archive, iteration, current, n - checks, first_id, rng, discriminator, asked)
+        own, info = self.inner.make(
+            archive, iteration, current, n - checks, first_id, rng, discriminator, asked, labels
+        )
         if not checks:
             return own, info
         batch = own + check_queries(archive, self.task, iteration, checks, rng)

@@ -28,8 +28,11 @@ VARIANT_NAMES = {
 
 
 def policy_kind(policy_id: str) -> str:
-    """The kind of a policy by its id: "seed" for the loop's seed policies (``seed-NN``), else "learned"."""
-    return "seed" if policy_id.startswith("seed-") else "learned"
+    """The kind of a policy by its id: "seed" for the loop's seed policies (``seed-NN``), "probe" for threshold
+    probes (``probe-IIII-NN``), else "learned"."""
+    if policy_id.startswith("seed-"):
+        return "seed"
+    return "probe" if policy_id.startswith("probe-") else "learned"
 
 
 def threshold_label(value: float) -> str:

@@ -24,12 +24,15 @@ from trainer.rl.policy import Policy
 class ArchiveEntry:
     policy_id: str
     kind: str
-    """"seed" (a fixed gait command that seeds the archive) or "learned"."""
+    """"seed" (a fixed gait command that seeds the archive), "learned", or "probe" (a fixed command placed near
+    a learned policy to probe the annotator's threshold, ``trainer.loop.probes``)."""
     iteration: int
     features: dict[str, float]
     """f(pi): the mean over its bank's episodes, table units."""
     d_pref: float | None = None
     """Its error to the task's f* when the run knows f* (simulated annotators), else None."""
+    probe: dict | None = None
+    """A probe's placement (``trainer.loop.probes.Placement`` as a dict); None for every other kind."""
 
 
 def seed_policy(command: np.ndarray) -> Policy:
@@ -81,8 +84,8 @@ class PolicyArchive:
         write_json_atomic(self._index, [asdict(e) for e in self.entries.values()])
 
     def remove_after(self, iteration: int) -> None:
-        """Forget learned entries of iterations after ``iteration`` (an interrupted iteration being redone)."""
-        stale = [k for k, e in self.entries.items() if e.kind == "learned" and e.iteration > iteration]
+        """Forget the entries that iterations after ``iteration`` made (an interrupted iteration being redone)."""
+        stale = [k for k, e in self.entries.items() if e.kind != "seed" and e.iteration > iteration]
         for k in stale:
             del self.entries[k]
             self._banks.pop(k, None)

@@ -1,0 +1,154 @@
+"""Threshold probes (``dapper-probes``): the staircase by hand, and the loop's probes on the tiny preset."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from trainer.features.tasks import (
+    FEATURE_HIGH,
+    FEATURE_LOW,
+    FEATURE_NAMES,
+    N_FEATURES,
+    get_task,
+    named,
+    normalise,
+    unnamed,
+)
+from trainer.loop.config import ExperimentConfig, read_jsonl
+from trainer.loop.experiment import Experiment, run_experiment
+from trainer.loop.probes import COARSE, FIRST_RANK, STEP, label_distance, next_shift
+from trainer.preference.archive import ArchiveEntry, PolicyArchive
+from trainer.preference.commands import FEATURE_ACTIONS
+
+POSTURE = get_task("posture")
+
+
+def table(height: float, incline: float) -> dict:
+    """Named table-unit features at normalised (height, incline), every other column mid-range."""
+    unit = np.full(N_FEATURES, 0.5)
+    unit[POSTURE.indices] = height, incline
+    return named(FEATURE_LOW + unit * (FEATURE_HIGH - FEATURE_LOW))
+
+
+def row(x: str, i: str, y: float, dx: float, di: float) -> dict:
+    """A labelled query between trajectories at normalised (0.5 + dx, 0.5) and (0.5, 0.5 + di)."""
+    return {
+        "policy_x": x,
+        "policy_i": i,
+        "y": y,
+        "features_x": table(0.5 + dx, 0.5),
+        "features_i": table(0.5, 0.5 + di),
+    }
+
+
+def probe_entry(policy_id: str, iteration: int, shift: float) -> ArchiveEntry:
+    return ArchiveEntry(
+        policy_id, "probe", iteration, table(0.5, 0.5), 0.0, {"of": "x", "column": 0, "sign": 1, "shift": shift}
+    )
+
+
+def test_label_distance_is_the_l1_of_normalised_task_features():
+    assert label_distance(row("a", "b", 1.0, 0.1, 0.2), POSTURE) == pytest.approx(0.3)
+    assert label_distance(row("a", "b", 1.0, -0.25, 0.0), POSTURE) == pytest.approx(0.25)
+
+
+def test_first_probes_stand_at_the_third_closest_pair_told_apart(tmp_path):
+    archive = PolicyArchive(tmp_path)
+    labels = [
+        row("a", "b", 1.0, 0.3, 0.0),
+        row("a", "c", 0.0, 0.5, 0.0),
+        row("a", "d", 0.5, 0.02, 0.0),  # a tie says nothing about the threshold
+        row("a", "e", 1.0, 0.2, 0.0) | {"known_y": 1.0},  # a check query is not the method's own
+        row("a", "f", 0.0, 0.1, 0.3),
+    ]
+    assert FIRST_RANK == 3
+    assert next_shift(archive, labels[:3], POSTURE) is None  # two pairs told apart: not yet
+    assert next_shift(archive, labels, POSTURE) == pytest.approx(0.5)  # told apart at 0.3, 0.4, 0.5
+
+
+def test_the_staircase_steps_down_after_a_decided_probe_and_up_after_ties(tmp_path):
+    archive = PolicyArchive(tmp_path)
+    archive.entries["probe-0001-00"] = probe_entry("probe-0001-00", 1, 0.9)
+    archive.entries["probe-0002-00"] = probe_entry("probe-0002-00", 2, 0.4)
+    archive.entries["probe-0002-01"] = probe_entry("probe-0002-01", 2, 0.4)
+    far = [row("a", "b", 1.0, 0.3, 0.0)] * 3
+    # The last iteration's probes decide; an older probe's label does not count.
+    ties = [*far, row("probe-0002-00", "it-0002", 0.5, 0.4, 0.0), row("probe-0001-00", "it-0001", 1.0, 0.9, 0.0)]
+    assert next_shift(archive, ties, POSTURE) == pytest.approx(0.4 / STEP)
+    # Down coarsely while the shift has only come down ...
+    one_decided = [*ties, row("probe-0002-01", "it-0002", 0.0, 0.4, 0.0)]
+    assert next_shift(archive, one_decided, POSTURE) == pytest.approx(0.4 * COARSE)
+    # ... and finely once it has gone up after ties.
+    archive.entries["probe-0003-00"] = probe_entry("probe-0003-00", 3, 0.4 / STEP)
+    decided = [*ties, row("probe-0003-00", "it-0003", 1.0, 0.4 / STEP, 0.0)]
+    assert next_shift(archive, decided, POSTURE) == pytest.approx(0.4)
+    for k in ("probe-0002-00", "probe-0002-01", "probe-0003-00"):
+        del archive.entries[k]
+    assert next_shift(archive, ties, POSTURE) == pytest.approx(0.9 * COARSE)
+    archive.entries["probe-0001-00"] = probe_entry("probe-0001-00", 1, 0.95)
+    assert next_shift(archive, far, POSTURE) == 1.0  # never past a feature's whole range
+
+
+def probe_config(max_queries: int) -> ExperimentConfig:
+    # Threshold 0.05: most seed pairs are told apart, so the first probes come in iteration 1.
+    return ExperimentConfig(
+        method="dapper-probes",
+        preset="tiny",
+        threshold=0.05,
+        max_queries=max_queries,
+        nthread=2,
+        seed_policies=6,
+        queries_per_iteration=6,
+        seed_queries=6,
+        logger="none",
+    )
+
+
+def test_probes_move_one_feature_of_the_new_policy_and_a_crashed_iteration_redoes_them(tmp_path):
+    whole = tmp_path / "whole"
+    run_experiment(probe_config(18), whole)
+    iterations, queries = read_jsonl(whole / "iterations.jsonl"), read_jsonl(whole / "queries.jsonl")
+    entries = {e["policy_id"]: e for e in json.loads((whole / "policies" / "index.json").read_text())}
+    archive = PolicyArchive(whole / "policies")
+    for it in iterations:
+        i, own = it["iteration"], [q for q in queries if q["iteration"] == it["iteration"]]
+        probes = [q for q in own if q["policy_x"].startswith(f"probe-{i:04d}-")]
+        assert 1 <= len(probes) == it["probes"] <= 6 // 2
+        assert own[: len(probes)] == probes and all(q["policy_i"] == f"it-{i:04d}" for q in own)
+        for q in probes:
+            entry, policy = entries[q["policy_x"]], entries[f"it-{i:04d}"]
+            place = entry["probe"]
+            assert entry["kind"] == "probe" and entry["iteration"] == i and place["of"] == policy["policy_id"]
+            assert place["shift"] == pytest.approx(it["probe_shift"])
+            # The probe sends its policy's command with only its feature's commands moved, toward its side ...
+            moved = np.array(archive.policy(q["policy_x"]).meta["action"])
+            base = archive.policy(policy["policy_id"])
+            base = base(np.zeros((1, base.meta["num_obs"])))[0]
+            changed = np.flatnonzero(~np.isclose(moved, base, atol=1e-6))
+            assert set(changed) <= set(FEATURE_ACTIONS[FEATURE_NAMES[place["column"]]]) and len(changed)
+            # ... and its measured feature moved that way (by as much as the controller allows: a body raised far
+            # also tilts, so the other feature may move too).
+            step = normalise(unnamed(entry["features"])) - normalise(unnamed(policy["features"]))
+            assert place["sign"] * step[place["column"]] > 0.05
+    pairs = [frozenset((q["policy_x"], q["policy_i"])) for q in queries]
+    assert len(set(pairs)) == len(pairs)
+    # A crash after iteration 2's probes joined the archive, before its line: the resumed run redoes them exactly.
+    part = tmp_path / "part"
+    shutil.copytree(whole, part)
+    for name, keep in (
+        ("iterations.jsonl", lambda r: r["iteration"] < 2),
+        ("queries.jsonl", lambda r: r["iteration"] < 2),
+    ):
+        rows = [r for r in read_jsonl(part / name) if keep(r)]
+        (part / name).write_text("".join(json.dumps(r) + "\n" for r in rows))
+    stale = [k for k, e in entries.items() if e["kind"] == "probe" and e["iteration"] == 2]
+    assert stale
+    resumed = Experiment(probe_config(18), part)
+    assert not any(k in resumed.archive for k in stale)
+    resumed.run()
+    assert read_jsonl(part / "queries.jsonl") == queries
+    assert [it["d_pref"] for it in read_jsonl(part / "iterations.jsonl")] == [it["d_pref"] for it in iterations]

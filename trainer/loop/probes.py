@@ -1,0 +1,187 @@
+"""Threshold probes, the ``dapper-probes`` variant: probe policies about one annotator threshold away from the
+new policy along each task feature, asked against it.
+
+Why: once the learner is precise, DAPPER's queries near f* pair two learned policies that lie closer together
+than the threshold, and the annotator cannot tell them apart; every decided label near f* says "this learned
+policy beats that far seed policy", so R_H is a bowl whose peak lands where those losses leave room, not
+necessarily at f* (docs/results/README.md, where DAPPER stalls). A probe one threshold away on the far side of
+f* is decided against, one on the near side is a tie (or, far from f*, decided for): the labels between a policy
+and its probes say on which side of it f* lies, at the one distance where the answer carries that information.
+An idealised offline check (``scripts/reference_probes.py``) found probes at 1.05 times the threshold's
+distance moved R_H's peak to d_pref 0.013 where always-decided (2x) and always-tied (0.5x) ones left it at 0.075
+and 0.049.
+
+The distance is found the way psychophysics finds a threshold, by an up-down staircase (Levitt, "Transformed
+up-down methods in psychoacoustics", JASA 1971). The first probes stand as far from their policy as the
+``FIRST_RANK``-th closest pair the annotator has told apart (a pair told apart is at least one threshold apart in
+feature distance, and a rank above 1 keeps one careless answer from setting it); each later iteration's shift is
+the last one times ``STEP`` if any of the last probes was told apart, and divided by it (up to 1, a feature's
+whole range) if none was, with a coarser ``COARSE`` down until the first all-tie iteration (the first shift,
+set by pairs of far seed policies, is often three times the threshold's). Near f* that keeps the probes within a
+step of the threshold. D's own estimate (the
+shift at which D calls a copy of the policy's trajectories discriminable from them) was tried first and is no
+guide: fitted on the seed pairs, D called any shift discriminable, and fitted on 400 uniform pairs it placed the
+threshold 1.3-2 times too far (docs/results/README.md).
+
+A probe is the new policy's gait command with one feature's commands moved so that the measured feature moves
+by the shift, the command step found by the secant through one short trial rollout. Probes are fixed commands
+like the seed policies: nothing is trained, and the new policy stays trained from scratch.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from trainer.annotators import Query
+from trainer.features.extractor import d_pref
+from trainer.features.tasks import FEATURE_NAMES, Task, named, normalise, unnamed
+from trainer.loop.config import is_check
+from trainer.loop.progress import ProgressFn
+from trainer.loop.queries import QueryMaker, pair_queries
+from trainer.preference.archive import ArchiveEntry, PolicyArchive, seed_policy
+from trainer.preference.commands import FEATURE_ACTIONS
+from trainer.preference.discriminator import Discriminator
+from trainer.rl.config import TrainingConfig
+from trainer.rl.evaluate import Rollout, generate_trajectories
+from trainer.rl.policy import Policy
+
+FIRST_RANK = 3
+"""The first probes' shift is the feature distance of the FIRST_RANK-th closest pair told apart so far."""
+COARSE = 0.6
+"""Staircase factor of the shift after probes told apart, until the first iteration whose probes were all ties."""
+STEP = 0.85
+"""Staircase factor of the shift from one iteration's probes to the next after that (and up after ties)."""
+TRIAL_STEP = 0.1
+"""Command step [action units] of the trial rollout that measures how far a feature moves per unit of command."""
+TRIAL_EPISODES = 16
+MIN_SLOPE = 0.02
+"""Least normalised feature change per action unit for a command to count as moving its feature (a command at
+the end of its range moves it less, or not at all: that direction is skipped)."""
+
+
+@dataclass(frozen=True)
+class Placement:
+    """Where a probe stands: ``shift`` (normalised units of the table column ``column``, in ``sign``'s
+    direction) from the learned policy ``of``."""
+
+    of: str
+    column: int
+    sign: int
+    shift: float
+
+
+def directions(task: Task) -> list[tuple[int, int]]:
+    """(table column, sign) of each probe direction: both ways along each task feature."""
+    return [(int(c), s) for c in task.indices for s in (1, -1)]
+
+
+def label_distance(row: dict, task: Task) -> float:
+    """L1 distance between a labelled query's two trajectories, f(tau), in normalised task features."""
+    fx, fi = (normalise(unnamed(row[side]))[task.indices] for side in ("features_x", "features_i"))
+    return float(np.nansum(np.abs(fx - fi)))
+
+
+def next_shift(archive: PolicyArchive, labels: Sequence[dict], task: Task) -> float | None:
+    """The staircase: the shift of the next probes from the labels so far; None before FIRST_RANK pairs have
+    been told apart."""
+    placed = [e for e in archive.entries.values() if e.kind == "probe"]
+    if placed:
+        shifts = dict(sorted((e.iteration, e.probe["shift"]) for e in placed))
+        last = max(shifts)
+        ids = {e.policy_id for e in placed if e.iteration == last}
+        told_apart = any(r["y"] != 0.5 for r in labels if r["policy_x"] in ids)
+        risen = any(b > a for a, b in itertools.pairwise(shifts.values()))
+        return shifts[last] * (STEP if risen else COARSE) if told_apart else min(shifts[last] / STEP, 1.0)
+    distances = sorted(label_distance(r, task) for r in labels if r["y"] != 0.5 and not is_check(r))
+    return distances[FIRST_RANK - 1] if len(distances) >= FIRST_RANK else None
+
+
+class WithProbes:
+    """A policy-to-policy query maker whose every iteration asks up to half its batch as threshold probes: the
+    new policy against probe policies placed ``next_shift`` from it, one per direction (a random subset of the
+    directions when the task has more than half a batch of them); the rest of the batch is the inner maker's."""
+
+    def __init__(self, inner: QueryMaker, training: TrainingConfig, task: Task, seed: Callable[..., int]) -> None:
+        if training.learner != "command":
+            raise ValueError("threshold probes move a command policy's gait commands: use the command learner")
+        self.inner, self.training, self.task, self.seed = inner, training, task, seed
+        self.needs_discriminator = inner.needs_discriminator
+
+    def seed_archive(self, archive: PolicyArchive, progress: ProgressFn) -> None:
+        self.inner.seed_archive(archive, progress)
+
+    def seed_queries(
+        self, archive: PolicyArchive, total: int, first: int, count: int, rng: np.random.Generator
+    ) -> list[Query]:
+        return self.inner.seed_queries(archive, total, first, count, rng)
+
+    def bank(self, i: int, policy: Policy, evaluation: Rollout) -> Rollout:
+        return self.inner.bank(i, policy, evaluation)
+
+    def make(
+        self,
+        archive: PolicyArchive,
+        iteration: int,
+        current: str,
+        n: int,
+        first_id: int,
+        rng: np.random.Generator,
+        discriminator: Discriminator,
+        asked: set[frozenset[str]],
+        labels: Sequence[dict],
+    ) -> tuple[list[Query], dict]:
+        shift = next_shift(archive, labels, self.task)
+        made = self.probes(archive, iteration, current, shift, n // 2, rng) if shift is not None else []
+        episodes = len(archive.features(current))
+        pairs = [(p, int(rng.integers(len(archive.features(p)))), int(rng.integers(episodes))) for p in made]
+        probes = pair_queries(archive, iteration, current, first_id, pairs)
+        taken = asked | {frozenset((p, current)) for p in made}
+        own, info = self.inner.make(
+            archive, iteration, current, n - len(probes), first_id + len(probes), rng, discriminator, taken, labels
+        )
+        return probes + own, info | {"probes": len(probes), "probe_shift": shift}
+
+    def probes(
+        self, archive: PolicyArchive, iteration: int, current: str, shift: float, count: int, rng: np.random.Generator
+    ) -> list[str]:
+        """Up to ``count`` probe policies of ``current`` at ``shift``, added to the archive (ids
+        ``probe-IIII-NN``)."""
+        options = directions(self.task)
+        if len(options) > count:
+            options = [options[k] for k in sorted(rng.choice(len(options), count, replace=False))]
+        policy = archive.policy(current)
+        command = policy(np.zeros((1, policy.meta["num_obs"])))[0]
+        base = normalise(unnamed(archive.entries[current].features))
+        made = []
+        for k, (column, sign) in enumerate(options):
+            dims = FEATURE_ACTIONS[FEATURE_NAMES[column]]
+            trial = command.copy()
+            trial[dims] = np.clip(trial[dims] + sign * TRIAL_STEP, -1.0, 1.0)
+            step = trial[dims[0]] - command[dims[0]]
+            trials = min(TRIAL_EPISODES, self.training.eval_episodes)
+            moved = self._features(trial, trials, ("probe-trial", iteration, k))[0]
+            slope = (normalise(moved)[column] - base[column]) / step if step else 0.0
+            if not abs(slope) >= MIN_SLOPE:
+                continue
+            probe = command.copy()
+            probe[dims] = np.clip(command[dims] + sign * shift / slope, -1.0, 1.0)
+            f_probe, rollout = self._features(probe, self.training.eval_episodes, ("probe", iteration, k))
+            placement = asdict(Placement(current, column, sign, shift))
+            probe_id = f"probe-{iteration:04d}-{k:02d}"
+            error = float(d_pref(f_probe, self.task))
+            archive.add(
+                ArchiveEntry(probe_id, "probe", iteration, named(f_probe), error, placement),
+                seed_policy(probe),
+                rollout,
+            )
+            made.append(probe_id)
+        return made
+
+    def _features(self, command: np.ndarray, episodes: int, key: tuple) -> tuple[np.ndarray, Rollout]:
+        """f(pi) of a fixed command over fresh episodes, and their rollout."""
+        rollout = generate_trajectories(seed_policy(command), self.training, episodes, self.seed(*key))
+        return np.nanmean(rollout.episode_features, axis=0), rollout
