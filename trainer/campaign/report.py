@@ -22,15 +22,17 @@ from trainer.loop.config import read_jsonl
 from trainer.loop.report import write_report
 from trainer.loop.runs import Run, by_key, load_runs, policy_kind, threshold_label
 
-KINDS = ("seed", "learned")
+KINDS = ("seed", "learned", "probe")
 """The kinds of policy a query pairs (``trainer.loop.runs.policy_kind``), in the order the table lists them."""
-PAIRS = tuple(combinations_with_replacement(KINDS, 2))
+PAIRS = (*combinations_with_replacement(KINDS[:2], 2), ("probe", "any"))
+"""The table's columns: pairs of seed and learned policies, and every pair with a threshold probe."""
 PAIRS_HEADER = (
     "\n## Decided labels by pair\n\nDecided of asked queries, summed over a group's runs, by the kinds of their two "
-    "policies (the loop's seed policies, or learned ones), and the largest d_pref difference of a learned pair: "
-    "a learned pair's decided label is what tells R_H about the region near f*.\n\n"
-    "| report | task | method | threshold | runs | seed–seed | seed–learned | learned–learned "
-    "| largest learned Δd_pref |\n|---|---|---|---|---|---|---|---|---|\n"
+    "policies (the loop's seed policies, learned ones, or the threshold probes of `dapper-probes`), and the largest "
+    "d_pref difference of a learned pair: a learned pair's decided label is what tells R_H about the region near "
+    "f*.\n\n"
+    "| report | task | method | threshold | runs | seed–seed | seed–learned | learned–learned | with a probe "
+    "| largest learned Δd_pref |\n|---|---|---|---|---|---|---|---|---|---|\n"
 )
 HEADER = (
     "| report | task | method | threshold | runs | converged | queries to converge | discrimination rate "
@@ -121,8 +123,8 @@ def pair_labels(folder: Path) -> dict[tuple[str, str], list[tuple[bool, float]]]
     """Each query's (decided, |d_pref_x - d_pref_i|), by the kinds of its two policies (``PAIRS``)."""
     out: dict[tuple[str, str], list[tuple[bool, float]]] = {pair: [] for pair in PAIRS}
     for q in read_jsonl(folder / "queries.jsonl"):
-        pair = tuple(sorted((policy_kind(q["policy_x"]), policy_kind(q["policy_i"])), key=KINDS.index))
-        out[pair].append((q["y"] != 0.5, abs(q["d_pref_x"] - q["d_pref_i"])))
+        kinds = tuple(sorted((policy_kind(q["policy_x"]), policy_kind(q["policy_i"])), key=KINDS.index))
+        out[("probe", "any") if "probe" in kinds else kinds].append((q["y"] != 0.5, abs(q["d_pref_x"] - q["d_pref_i"])))
     return out
 
 
