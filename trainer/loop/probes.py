@@ -40,14 +40,12 @@ from trainer.annotators import Query
 from trainer.features.extractor import d_pref
 from trainer.features.tasks import FEATURE_NAMES, Task, named, normalise, unnamed
 from trainer.loop.config import is_check
-from trainer.loop.progress import ProgressFn
-from trainer.loop.queries import QueryMaker, pair_queries
+from trainer.loop.queries import AroundMaker, QueryMaker, pair_queries
 from trainer.preference.archive import ArchiveEntry, PolicyArchive, seed_policy
 from trainer.preference.commands import FEATURE_ACTIONS
 from trainer.preference.discriminator import Discriminator
 from trainer.rl.config import TrainingConfig
 from trainer.rl.evaluate import Rollout, generate_trajectories
-from trainer.rl.policy import Policy
 
 FIRST_RANK = 3
 """The first probes' shift is the feature distance of the FIRST_RANK-th closest pair told apart so far."""
@@ -100,7 +98,7 @@ def next_shift(archive: PolicyArchive, labels: Sequence[dict], task: Task) -> fl
     return distances[FIRST_RANK - 1] if len(distances) >= FIRST_RANK else None
 
 
-class WithProbes:
+class WithProbes(AroundMaker):
     """A policy-to-policy query maker whose every iteration asks up to half its batch as threshold probes: the
     new policy against probe policies placed ``next_shift`` from it, one per direction (a random subset of the
     directions when the task has more than half a batch of them); the rest of the batch is the inner maker's."""
@@ -108,19 +106,8 @@ class WithProbes:
     def __init__(self, inner: QueryMaker, training: TrainingConfig, task: Task, seed: Callable[..., int]) -> None:
         if training.learner != "command":
             raise ValueError("threshold probes move a command policy's gait commands: use the command learner")
-        self.inner, self.training, self.task, self.seed = inner, training, task, seed
-        self.needs_discriminator = inner.needs_discriminator
-
-    def seed_archive(self, archive: PolicyArchive, progress: ProgressFn) -> None:
-        self.inner.seed_archive(archive, progress)
-
-    def seed_queries(
-        self, archive: PolicyArchive, total: int, first: int, count: int, rng: np.random.Generator
-    ) -> list[Query]:
-        return self.inner.seed_queries(archive, total, first, count, rng)
-
-    def bank(self, i: int, policy: Policy, evaluation: Rollout) -> Rollout:
-        return self.inner.bank(i, policy, evaluation)
+        super().__init__(inner)
+        self.training, self.task, self.seed = training, task, seed
 
     def make(
         self,

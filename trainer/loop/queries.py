@@ -250,13 +250,12 @@ def check_queries(
     return queries
 
 
-class WithChecks:
-    """A query maker whose every batch of N holds floor(share x N) check queries in place of as many of its own,
-    in a random order and numbered in that order, so that neither a query's place nor its id tells a check from
-    the others. Seed queries (iteration 0) stay the method's own: they are the labels R_H and D start from."""
+class AroundMaker:
+    """A query maker around another that seeds the archive, asks the seed queries and keeps the banks as the inner
+    one does; what a subclass changes is ``make``."""
 
-    def __init__(self, inner: QueryMaker, task: Task, share: float) -> None:
-        self.inner, self.task, self.share = inner, task, share
+    def __init__(self, inner: QueryMaker) -> None:
+        self.inner = inner
         self.needs_discriminator = inner.needs_discriminator
 
     def seed_archive(self, archive: PolicyArchive, progress: ProgressFn) -> None:
@@ -269,6 +268,16 @@ class WithChecks:
 
     def bank(self, i: int, policy: Policy, evaluation: Rollout) -> Rollout:
         return self.inner.bank(i, policy, evaluation)
+
+
+class WithChecks(AroundMaker):
+    """A query maker whose every batch of N holds floor(share x N) check queries in place of as many of its own,
+    in a random order and numbered in that order, so that neither a query's place nor its id tells a check from
+    the others. Seed queries (iteration 0) stay the method's own: they are the labels R_H and D start from."""
+
+    def __init__(self, inner: QueryMaker, task: Task, share: float) -> None:
+        super().__init__(inner)
+        self.task, self.share = task, share
 
     def make(
         self,
