@@ -24,8 +24,9 @@ class Method:
     crop: bool = False
     """SURF: temporal cropping of both sides of every training pair."""
     probes: bool = False
-    """Up to half of every iteration's queries ask the new policy against probe policies placed about D's threshold
-    away from it along each task feature (``trainer.loop.probes``)."""
+    """Up to half of every iteration's queries ask the new policy against probe policies placed about one annotator
+    threshold away from it along each task feature, the distance a staircase on their answers (``trainer.loop.
+    probes``)."""
     description: str = ""
 
     @property
@@ -76,7 +77,7 @@ METHODS: dict[str, Method] = {
             "policy-to-policy",
             "discriminator",
             probes=True,
-            description="DAPPER + threshold probes: probe policies one D-threshold either side of the new policy",
+            description="DAPPER + threshold probes: probes one staircase threshold either side of the new policy",
         ),
     )
 }

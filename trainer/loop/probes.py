@@ -11,17 +11,16 @@ An idealised offline check (``scripts/reference_probes.py``) found probes at 1.0
 distance moved R_H's peak to d_pref 0.013 where always-decided (2x) and always-tied (0.5x) ones left it at 0.075
 and 0.049.
 
-The distance is found the way psychophysics finds a threshold, by an up-down staircase (Levitt, "Transformed
-up-down methods in psychoacoustics", JASA 1971). The first probes stand as far from their policy as the
-``FIRST_RANK``-th closest pair the annotator has told apart (a pair told apart is at least one threshold apart in
-feature distance, and a rank above 1 keeps one careless answer from setting it); each later iteration's shift is
-the last one times ``STEP`` if any of the last probes was told apart, and divided by it (up to 1, a feature's
-whole range) if none was, with a coarser ``COARSE`` down until the first all-tie iteration (the first shift,
-set by pairs of far seed policies, is often three times the threshold's). Near f* that keeps the probes within a
-step of the threshold. D's own estimate (the
-shift at which D calls a copy of the policy's trajectories discriminable from them) was tried first and is no
-guide: fitted on the seed pairs, D called any shift discriminable, and fitted on 400 uniform pairs it placed the
-threshold 1.3-2 times too far (docs/results/README.md).
+The distance is found the way psychophysics finds a threshold, by an up-down staircase (Levitt, "Transformed up-down
+methods in psychoacoustics", JASA 1971). The first probes stand as far from their policy as the ``FIRST_RANK``-th
+closest pair the annotator has told apart (a pair told apart is at least one threshold apart in feature distance,
+and a rank above 1 keeps one careless answer from setting it); each later iteration's shift is the last one times
+``STEP`` if any of the last probes was told apart, and divided by it (up to 1, a feature's whole range) if none was,
+with a coarser ``COARSE`` down until the first all-tie iteration (the first shift, set by pairs of far seed
+policies, is often three times the threshold's). Near f* that keeps the probes within a step of the threshold. D's
+own estimate (the shift at which D calls a copy of the policy's trajectories discriminable from them) was tried
+first and is no guide: fitted on the seed pairs, D called any shift discriminable, and fitted on 400 uniform pairs
+it placed the threshold 1.2-2.4 times too far (docs/results/README.md).
 
 A probe is the new policy's gait command with one feature's commands moved so that the measured feature moves
 by the shift, the command step found by the secant through one short trial rollout. Probes are fixed commands
