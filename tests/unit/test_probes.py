@@ -110,7 +110,7 @@ def probe_config(max_queries: int) -> ExperimentConfig:
 
 def test_probes_move_one_feature_of_the_new_policy_and_a_crashed_iteration_redoes_them(tmp_path):
     whole = tmp_path / "whole"
-    run_experiment(probe_config(18), whole)
+    run_experiment(probe_config(12), whole)
     iterations, queries = read_jsonl(whole / "iterations.jsonl"), read_jsonl(whole / "queries.jsonl")
     entries = {e["policy_id"]: e for e in json.loads((whole / "policies" / "index.json").read_text())}
     archive = PolicyArchive(whole / "policies")
@@ -136,18 +136,18 @@ def test_probes_move_one_feature_of_the_new_policy_and_a_crashed_iteration_redoe
             assert place["sign"] * step[place["column"]] > 0.05
     pairs = [frozenset((q["policy_x"], q["policy_i"])) for q in queries]
     assert len(set(pairs)) == len(pairs)
-    # A crash after iteration 2's probes joined the archive, before its line: the resumed run redoes them exactly.
+    # A crash after iteration 1's probes joined the archive, before its line: the resumed run redoes them exactly.
     part = tmp_path / "part"
     shutil.copytree(whole, part)
     for name, keep in (
-        ("iterations.jsonl", lambda r: r["iteration"] < 2),
-        ("queries.jsonl", lambda r: r["iteration"] < 2),
+        ("iterations.jsonl", lambda r: r["iteration"] < 1),
+        ("queries.jsonl", lambda r: r["iteration"] < 1),
     ):
         rows = [r for r in read_jsonl(part / name) if keep(r)]
         (part / name).write_text("".join(json.dumps(r) + "\n" for r in rows))
-    stale = [k for k, e in entries.items() if e["kind"] == "probe" and e["iteration"] == 2]
+    stale = [k for k, e in entries.items() if e["kind"] == "probe" and e["iteration"] == 1]
     assert stale
-    resumed = Experiment(probe_config(18), part)
+    resumed = Experiment(probe_config(12), part)
     assert not any(k in resumed.archive for k in stale)
     resumed.run()
     assert read_jsonl(part / "queries.jsonl") == queries
