@@ -45,6 +45,7 @@ from trainer.preference.commands import FEATURE_ACTIONS
 from trainer.preference.discriminator import Discriminator
 from trainer.rl.config import TrainingConfig
 from trainer.rl.evaluate import Rollout, generate_trajectories
+from trainer.rl.policy import Policy
 
 FIRST_RANK = 3
 """The first probes' shift is the feature distance of the FIRST_RANK-th closest pair told apart so far."""
@@ -103,8 +104,7 @@ class WithProbes(AroundMaker):
     directions when the task has more than half a batch of them); the rest of the batch is the inner maker's."""
 
     def __init__(self, inner: QueryMaker, training: TrainingConfig, task: Task, seed: Callable[..., int]) -> None:
-        if training.learner != "command":
-            raise ValueError("threshold probes move a command policy's gait commands: use the command learner")
+        """``training`` uses the command learner (``ExperimentConfig.validated`` refuses other presets)."""
         super().__init__(inner)
         self.training, self.task, self.seed = training, task, seed
 
@@ -142,32 +142,33 @@ class WithProbes(AroundMaker):
         policy = archive.policy(current)
         command = policy(np.zeros((1, policy.meta["num_obs"])))[0]
         base = normalise(unnamed(archive.entries[current].features))
+        trials = min(TRIAL_EPISODES, self.training.eval_episodes)
         made = []
         for k, (column, sign) in enumerate(options):
             dims = FEATURE_ACTIONS[FEATURE_NAMES[column]]
             trial = command.copy()
             trial[dims] = np.clip(trial[dims] + sign * TRIAL_STEP, -1.0, 1.0)
             step = trial[dims[0]] - command[dims[0]]
-            trials = min(TRIAL_EPISODES, self.training.eval_episodes)
-            moved = self._features(trial, trials, ("probe-trial", iteration, k))[0]
+            moved = self._features(seed_policy(trial), trials, ("probe-trial", iteration, k))[0]
             slope = (normalise(moved)[column] - base[column]) / step if step else 0.0
             if not abs(slope) >= MIN_SLOPE:
                 continue
             probe = command.copy()
             probe[dims] = np.clip(command[dims] + sign * shift / slope, -1.0, 1.0)
-            f_probe, rollout = self._features(probe, self.training.eval_episodes, ("probe", iteration, k))
+            probe_policy = seed_policy(probe)
+            f_probe, rollout = self._features(probe_policy, self.training.eval_episodes, ("probe", iteration, k))
             placement = asdict(Placement(current, column, sign, shift))
             probe_id = f"probe-{iteration:04d}-{k:02d}"
             error = float(d_pref(f_probe, self.task))
             archive.add(
                 ArchiveEntry(probe_id, "probe", iteration, named(f_probe), error, placement),
-                seed_policy(probe),
+                probe_policy,
                 rollout,
             )
             made.append(probe_id)
         return made
 
-    def _features(self, command: np.ndarray, episodes: int, key: tuple) -> tuple[np.ndarray, Rollout]:
-        """f(pi) of a fixed command over fresh episodes, and their rollout."""
-        rollout = generate_trajectories(seed_policy(command), self.training, episodes, self.seed(*key))
+    def _features(self, policy: Policy, episodes: int, key: tuple) -> tuple[np.ndarray, Rollout]:
+        """f(pi) of a fixed-command policy over fresh episodes, and their rollout."""
+        rollout = generate_trajectories(policy, self.training, episodes, self.seed(*key))
         return np.nanmean(rollout.episode_features, axis=0), rollout
