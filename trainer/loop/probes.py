@@ -7,7 +7,7 @@ policy beats that far seed policy", so R_H is a bowl whose peak lands where thos
 necessarily at f* (docs/results/README.md, where DAPPER stalls). A probe one threshold away on the far side of
 f* is decided against, one on the near side is a tie (or, far from f*, decided for): the labels between a policy
 and its probes say on which side of it f* lies, at the one distance where the answer carries that information.
-An idealised offline check (``scripts/reference_probes.py``) found probes at 1.05 times the threshold's
+An idealised offline check (``scripts/threshold_probes.py``) found probes at 1.05 times the threshold's
 distance moved R_H's peak to d_pref 0.013 where always-decided (2x) and always-tied (0.5x) ones left it at 0.075
 and 0.049.
 

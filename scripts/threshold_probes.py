@@ -1,15 +1,15 @@
-"""Would reference policies placed about d_disc from the current best move R_H's peak toward f*? An offline study.
+"""Would threshold probes placed about d_disc from the current best move R_H's peak toward f*? An offline study.
 
 A run's logged labels (its ``queries.jsonl``) are refitted with R_H (ties included, as the loop does), and each
-round adds labels between the policy at R_H's peak and four reference policies, one each side of it along each
+round adds labels between the policy at R_H's peak and four probe policies, one each side of it along each
 task feature, then refits. Idealised on purpose, to bound what the idea can give: every trajectory is constant at
-its policy's mean features plus noise, the next policy lands exactly on R_H's peak, references land exactly where
-they are put, and the simulated annotator's threshold is known (a person's would be estimated, by D). The offset
+its policy's mean features plus noise, the next policy lands exactly on R_H's peak, probes land exactly where
+they are put, and the simulated annotator's threshold is known (the loop's `dapper-probes` has to find it). The offset
 is a multiple of the feature change that moves d_pref by the threshold: ``calibrated`` (1.05, so that a pair is
 decided on the side away from f* and a tie on the side toward it), ``far`` (2.0, always decided) and ``near``
 (0.5, always a tie) as controls. Prints the d_pref of R_H's peak each round:
 
-    .venv/bin/python scripts/reference_probes.py docs/results/runs/posture/dapper_small_s2/queries.jsonl calibrated
+    .venv/bin/python scripts/threshold_probes.py docs/results/runs/posture/dapper_small_s2/queries.jsonl calibrated
 """
 
 from __future__ import annotations
@@ -71,13 +71,13 @@ def main() -> None:
         print(f"round {round_}: {len(y)} labels, R_H's peak at {shown}: d_pref {found[-1]:.4f}", flush=True)
         for name, change in per_threshold.items():
             for sign in (1.0, -1.0):
-                reference = best.copy()
-                reference[FEATURE_INDEX[name]] += sign * OFFSETS[args.mode] * change
+                probe = best.copy()
+                probe[FEATURE_INDEX[name]] += sign * OFFSETS[args.mode] * change
                 for _ in range(2):
-                    a, b = trajectory(best, rng), trajectory(reference, rng)
+                    a, b = trajectory(best, rng), trajectory(probe, rng)
                     fx.append(a)
                     fi.append(b)
-                    y.append(annotator.label(Query(len(y), round_, "best", 0, "reference", 0, a, b)))
+                    y.append(annotator.label(Query(len(y), round_, "best", 0, "probe", 0, a, b)))
     print(f"{args.mode}: d_pref of R_H's peak by round {' '.join(f'{v:.4f}' for v in found)}")
 
 
