@@ -23,6 +23,8 @@ class Method:
     """SURF: confident predictions on unlabelled pairs become labels."""
     crop: bool = False
     """SURF: temporal cropping of both sides of every training pair."""
+    reward_form: str = "mlp"
+    """R_H's form (``trainer.preference.reward_model``): the paper's MLP or an ideal point."""
     probes: bool = False
     """Up to half of every iteration's queries ask the new policy against probe policies placed about one annotator
     threshold away from it along each task feature, the distance a staircase on their answers (``trainer.loop.
@@ -78,6 +80,14 @@ METHODS: dict[str, Method] = {
             "discriminator",
             probes=True,
             description="DAPPER + threshold probes: probes one staircase threshold either side of the new policy",
+        ),
+        Method(
+            "dapper-ideal",
+            "fresh-ppo",
+            "policy-to-policy",
+            "discriminator",
+            reward_form="ideal-point",
+            description="DAPPER with R_H an ideal point: minus a weighted L1 distance from a learned target",
         ),
     )
 }

@@ -63,7 +63,7 @@ class RewardUpdate:
     def reward_model(self, pairs: PreferencePairs, upto: int) -> tuple[PreferenceRewardModel, dict]:
         """R_H fitted on ``pairs`` (the labels of iterations 0..upto), and its fit statistics."""
         reward_model = PreferenceRewardModel(
-            self.task, self.seed("reward-model"), PreferenceRewardConfig(ties=self.ties)
+            self.task, self.seed("reward-model"), PreferenceRewardConfig(ties=self.ties, form=self.method.reward_form)
         )
         if not len(pairs.y):
             return reward_model, {}

@@ -1,4 +1,9 @@
-"""R_H: the preference reward model, an MLP on per-step task features fitted to labels by Bradley-Terry.
+"""R_H: the preference reward model, a function of per-step task features fitted to labels by Bradley-Terry.
+
+Its form is the paper's MLP, or an ideal point (``form="ideal-point"``): minus a weighted L1 distance from a
+learned target, the single-peaked utility of Coombs's unfolding model (Coombs 1964, A Theory of Data), in the
+norm of the paper's d_pref. An MLP fitted on labels that are all ties near its peak can put the peak anywhere the
+ties leave flat; the ideal point reads the same ties as "equally far from the target", which locates it.
 
 Bradley-Terry compares trajectory returns; a return here is the mean of the per-step reward over the valid steps
 (the sum divided by its length), which is the paper's sum at a fixed temperature and keeps trajectories that
@@ -42,6 +47,11 @@ class PreferenceRewardConfig:
     full steps, so divided by ``fit_stride`` among the fitted ones)."""
     ties: bool = False
     """Fit "can't decide" too, as y = 0.5."""
+    form: str = "mlp"
+    """"mlp" (the paper's) or "ideal-point" (module docstring)."""
+    ideal_point_learning_rate: float = 1e-2
+    """The ideal point's target moves across the unit box within the fit's 500 steps; at the MLP's 1e-3 it could
+    travel at most half of it."""
     fit_stride: int = 4
     """Fitting sees every fit_stride-th step of each trajectory: the features move slowly along an episode, so a
     return over a quarter of the steps ranks trajectories as the full one does at a quarter of the cost
@@ -57,6 +67,27 @@ def mlp(inputs: int, hidden: tuple[int, ...], outputs: int) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
+class IdealPoint(nn.Module):
+    """r(f) = -sum_k w_k |f_k - t_k| on normalised task features: target t from the box's centre, weights w > 0
+    (softplus). The weights start at ``INITIAL_WEIGHT``, where a gap of 0.2 in d_pref (the small threshold's
+    d_disc) is a logit of 1.4: started at 1, Bradley-Terry's ties outweighed the decided labels and the target
+    drifted toward the learned policies (docs/results/README.md, the ideal-point R_H)."""
+
+    INITIAL_WEIGHT = 5.0
+
+    def __init__(self, inputs: int) -> None:
+        super().__init__()
+        self.target = nn.Parameter(torch.full((inputs,), 0.5))
+        self.raw_weights = nn.Parameter(torch.full((inputs,), float(np.log(np.expm1(self.INITIAL_WEIGHT)))))
+
+    def forward(self, inputs: torch.Tensor) -> torch.Tensor:
+        weights = nn.functional.softplus(self.raw_weights)
+        return -(weights * (inputs - self.target).abs()).sum(-1, keepdim=True)
+
+
+REWARD_FORMS = ("mlp", "ideal-point")
+
+
 @dataclass
 class PreferencePairs:
     """Labelled trajectory pairs: features (P, T, N_FEATURES) of the x and i sides and y = P(x preferred over i)."""
@@ -70,11 +101,14 @@ class PreferenceRewardModel:
     def __init__(self, task: Task, seed: int, cfg: PreferenceRewardConfig | None = None) -> None:
         self.task = task
         self.cfg = cfg or PreferenceRewardConfig()
+        if self.cfg.form not in REWARD_FORMS:
+            raise ValueError(f"unknown R_H form {self.cfg.form!r}; choose one of: {', '.join(REWARD_FORMS)}")
         self.seed = seed
         generator = torch.Generator().manual_seed(seed)
         with torch.random.fork_rng():
             torch.manual_seed(seed)
-            self.net = mlp(len(task.indices), self.cfg.hidden_dims, 1)
+            inputs = len(task.indices)
+            self.net = IdealPoint(inputs) if self.cfg.form == "ideal-point" else mlp(inputs, self.cfg.hidden_dims, 1)
         self._generator = generator
         self.mean, self.std = 0.0, 1.0
         self._update_normaliser()
@@ -88,11 +122,19 @@ class PreferenceRewardModel:
             values = self._raw(box)
         self.mean, self.std = float(values.mean()), max(float(values.std()), 1e-6)
 
+    def _return(self, inputs: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+        """A trajectory's raw return: the MLP's mean step reward; the ideal point's reward of the mean features,
+        f(pi) as d_pref reads it (a walking trunk bobs along its stride, and a mean of per-step distances would
+        call a steadier trajectory nearer)."""
+        if self.cfg.form == "ideal-point":
+            return self._raw(masked_mean(inputs, valid))
+        return masked_mean(self._raw(inputs), valid)
+
     def returns(self, features: np.ndarray) -> np.ndarray:
-        """Standardised return (mean standardised step reward) of trajectories (..., T, N_FEATURES)."""
+        """Standardised return of trajectories (..., T, N_FEATURES)."""
         inputs, valid = task_inputs(features, self.task)
         with torch.no_grad():
-            return ((masked_mean(self._raw(inputs), valid) - self.mean) / self.std).numpy()
+            return ((self._return(inputs, valid) - self.mean) / self.std).numpy()
 
     def step_reward(self, features: np.ndarray) -> np.ndarray:
         """Standardised per-step reward of (N, N_FEATURES) features; 0 (the box average) where one is unmeasured."""
@@ -120,7 +162,7 @@ class PreferenceRewardModel:
     def _logits(self, inputs_x, valid_x, inputs_i, valid_i, crop: bool) -> torch.Tensor:
         if crop:
             valid_x, valid_i = self._crop(valid_x), self._crop(valid_i)
-        return masked_mean(self._raw(inputs_x), valid_x) - masked_mean(self._raw(inputs_i), valid_i)
+        return self._return(inputs_x, valid_x) - self._return(inputs_i, valid_i)
 
     def fit(self, pairs: PreferencePairs, unlabelled: PreferencePairs | None = None, crop: bool = False) -> dict:
         """Fit on the decided labels (y in {0, 1}), and the ties too with ``cfg.ties``; the loop calls it on a
@@ -141,7 +183,8 @@ class PreferenceRewardModel:
         if unlabelled is not None and len(unlabelled.y):
             ux, uxv = task_inputs(unlabelled.features_x[:, steps], self.task)
             ui, uiv = task_inputs(unlabelled.features_i[:, steps], self.task)
-        opt = torch.optim.AdamW(self.net.parameters(), lr=c.learning_rate, weight_decay=c.weight_decay)
+        rate = c.ideal_point_learning_rate if c.form == "ideal-point" else c.learning_rate
+        opt = torch.optim.AdamW(self.net.parameters(), lr=rate, weight_decay=c.weight_decay)
         bce = nn.BCEWithLogitsLoss()
         pseudo_share = []
         for _ in range(c.gradient_steps):
