@@ -11,6 +11,7 @@ import torch
 from trainer.annotators import SimulatedAnnotator
 from trainer.annotators.base import Query
 from trainer.features import d_pref, get_task
+from trainer.features.tasks import custom_task
 from trainer.preference.commands import SEED_COMMAND_RANGE, feature_commands, seed_commands
 from trainer.preference.discriminator import Discriminator, DiscriminatorConfig
 from trainer.preference.features import task_inputs
@@ -293,3 +294,57 @@ def test_corner_seeds_take_every_corner_of_posture_and_distinct_ones_of_normal()
     # height, incline and cycle have two sides (8 corners); a phase offset at +-1 is one command, half a cycle
     assert len({tuple(c) for c in normal[:8, :6]}) == 8 and np.all(normal[:8, 3:6] == SEED_COMMAND_RANGE)
     assert np.all(np.abs(normal[:, :6]) <= SEED_COMMAND_RANGE)
+
+
+IDEAL = PreferenceRewardConfig(ties=True, form="ideal-point")
+
+
+def test_ideal_point_reward_by_hand():
+    """Before fitting, the ideal point is the box's centre (45 cm, 0 deg) with weights 5: a step at 53 cm and -2
+    deg (normalised 0.7, 0.4) is 5 x 0.2 + 5 x 0.1 = 1.5 below the centre, one at 45 cm and 8 deg (0.5, 0.9) is 2.0
+    below; standardising divides both by the same spread."""
+    model = PreferenceRewardModel(POSTURE, 0, IDEAL)
+    r = model.step_reward(np.stack([constant(53, -2)[0], constant(45, 0)[0], constant(45, 8)[0]]))
+    assert (r[0] - r[1]) / (r[2] - r[1]) == pytest.approx(1.5 / 2.0, rel=1e-5)
+    with pytest.raises(ValueError, match="unknown R_H form 'tree'; choose one of: mlp, ideal-point"):
+        PreferenceRewardModel(POSTURE, 0, PreferenceRewardConfig(form="tree"))
+
+
+def test_ideal_point_return_is_the_reward_of_the_mean_features():
+    """A trunk that bobs 4 cm either side of 45 cm has f(pi) = 45 cm, so its return is that of holding 45 cm (the
+    mean of its per-step rewards would be 4 cm lower)."""
+    model = PreferenceRewardModel(POSTURE, 0, IDEAL)
+    bobbing = constant(45, 0)
+    bobbing[::2, 0], bobbing[1::2, 0] = 41.0, 49.0
+    held, bobbed = model.returns(np.stack([constant(45, 0), bobbing]))
+    assert bobbed == pytest.approx(held, abs=1e-6)
+    assert model.step_reward(bobbing).mean() < model.step_reward(constant(45, 0)).mean()
+
+
+def test_ideal_point_puts_its_target_between_two_tied_points():
+    """A (52 cm) beats C (62 cm, 8 deg) and D (58 cm); D ties with B (32 cm). The target starts at the winners'
+    centroid, A's 52 cm, and the tie moves it to as far from B as from D: 45 cm."""
+    a, b, c, d = constant(52, 0), constant(32, 0), constant(62, 8), constant(58, 0)
+    pairs = PreferencePairs(np.stack([a, a, d]), np.stack([c, d, b]), np.array([1.0, 1.0, 0.5]))
+    for seed in range(3):
+        model = PreferenceRewardModel(POSTURE, seed, IDEAL)
+        assert model.fit(pairs)["accuracy"] == 1.0
+        height = 25.0 + 40.0 * float(model.net.target.detach()[0])
+        assert 44.0 < height < 46.0
+
+
+OFF_CENTRE = custom_task("off-centre", {"body_height": 55.0, "body_incline": 4.0})
+
+
+def test_ideal_point_finds_f_star_from_eq_d_labels_with_ties():
+    """300 pairs of random postures labelled by Eq. d at the small threshold for f* = (55 cm, 4 deg), off the box's
+    centre where the target would start without labels."""
+    rng = np.random.default_rng(11)
+    fx, fi = posture_trajectories(300, rng), posture_trajectories(300, rng)
+    ann = SimulatedAnnotator(OFF_CENTRE, 0.2)
+    y = np.array([ann.label(Query(k, 1, "x", 0, "i", 0, fx[k], fi[k])) for k in range(300)])
+    assert 0.2 < (y == 0.5).mean() < 0.8
+    model = PreferenceRewardModel(OFF_CENTRE, 0, IDEAL)
+    model.fit(PreferencePairs(fx, fi, y))
+    target = model.net.target.detach().numpy()
+    assert np.abs(target - OFF_CENTRE.target_normalised).sum() / math.sqrt(2) < 0.02

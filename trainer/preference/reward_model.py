@@ -68,8 +68,10 @@ def mlp(inputs: int, hidden: tuple[int, ...], outputs: int) -> nn.Sequential:
 
 
 class IdealPoint(nn.Module):
-    """r(f) = -sum_k w_k |f_k - t_k| on normalised task features: target t from the box's centre, weights w > 0
-    (softplus). The weights start at ``INITIAL_WEIGHT``, where a gap of 0.2 in d_pref (the small threshold's
+    """r(f) = -sum_k w_k |f_k - t_k| on normalised task features, weights w > 0 (softplus). The target starts at
+    the box's centre and, once there are labels, at the centroid of the labels' winners (``start_at``): a fixed
+    start would sit on whichever task's f* it happened to match (Posture's is the centre). The weights start at
+    ``INITIAL_WEIGHT``, where a gap of 0.2 in d_pref (the small threshold's
     d_disc) is a logit of 1.4: started at 1, Bradley-Terry's ties outweighed the decided labels and the target
     drifted toward the learned policies (docs/results/README.md, the ideal-point R_H)."""
 
@@ -83,6 +85,14 @@ class IdealPoint(nn.Module):
     def forward(self, inputs: torch.Tensor) -> torch.Tensor:
         weights = nn.functional.softplus(self.raw_weights)
         return -(weights * (inputs - self.target).abs()).sum(-1, keepdim=True)
+
+    def start_at(self, mean_x: torch.Tensor, mean_i: torch.Tensor, y: torch.Tensor) -> None:
+        """Move the target to the centroid of the decided labels' winners, from pairs of mean features (P, k) x
+        (P, k) labelled y; with none decided it stays."""
+        winners = torch.cat([mean_x[y == 1.0], mean_i[y == 0.0]])
+        if len(winners):
+            with torch.no_grad():
+                self.target.copy_(winners.mean(dim=0))
 
 
 REWARD_FORMS = ("mlp", "ideal-point")
@@ -183,6 +193,8 @@ class PreferenceRewardModel:
         if unlabelled is not None and len(unlabelled.y):
             ux, uxv = task_inputs(unlabelled.features_x[:, steps], self.task)
             ui, uiv = task_inputs(unlabelled.features_i[:, steps], self.task)
+        if isinstance(self.net, IdealPoint):
+            self.net.start_at(masked_mean(xi, xv), masked_mean(ii, iv), y)
         rate = c.ideal_point_learning_rate if c.form == "ideal-point" else c.learning_rate
         opt = torch.optim.AdamW(self.net.parameters(), lr=rate, weight_decay=c.weight_decay)
         bce = nn.BCEWithLogitsLoss()
