@@ -336,15 +336,18 @@ def test_ideal_point_puts_its_target_between_two_tied_points():
 OFF_CENTRE = custom_task("off-centre", {"body_height": 55.0, "body_incline": 4.0})
 
 
-def test_ideal_point_finds_f_star_from_eq_d_labels_with_ties():
-    """300 pairs of random postures labelled by Eq. d at the small threshold for f* = (55 cm, 4 deg), off the box's
-    centre where the target would start without labels."""
+@pytest.mark.parametrize("threshold", [0.2, 0.4])
+def test_ideal_point_finds_f_star_and_the_threshold_from_eq_d_labels_with_ties(threshold):
+    """300 pairs of random postures labelled by Eq. d for f* = (55 cm, 4 deg), off the box's centre where the
+    target would start without labels: the target lands within 0.01 of f* in d_pref and the margin, read as a gap
+    in d_pref, within 0.02 of the annotator's threshold (the ties say how far apart is too near to tell)."""
     rng = np.random.default_rng(11)
     fx, fi = posture_trajectories(300, rng), posture_trajectories(300, rng)
-    ann = SimulatedAnnotator(OFF_CENTRE, 0.2)
+    ann = SimulatedAnnotator(OFF_CENTRE, threshold)
     y = np.array([ann.label(Query(k, 1, "x", 0, "i", 0, fx[k], fi[k])) for k in range(300)])
-    assert 0.2 < (y == 0.5).mean() < 0.8
+    assert 0.2 < (y == 0.5).mean() < 0.85
     model = PreferenceRewardModel(OFF_CENTRE, 0, IDEAL)
-    model.fit(PreferencePairs(fx, fi, y))
+    stats = model.fit(PreferencePairs(fx, fi, y))
     target = model.net.target.detach().numpy()
-    assert np.abs(target - OFF_CENTRE.target_normalised).sum() / math.sqrt(2) < 0.02
+    assert np.abs(target - OFF_CENTRE.target_normalised).sum() / math.sqrt(2) < 0.01
+    assert stats["indifference"] == pytest.approx(threshold, abs=0.02)

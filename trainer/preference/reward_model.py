@@ -1,14 +1,17 @@
-"""R_H: the preference reward model, a function of per-step task features fitted to labels by Bradley-Terry.
+"""R_H: the preference reward model, a function of per-step task features fitted to labels.
 
-Its form is the paper's MLP, or an ideal point (``form="ideal-point"``): minus a weighted L1 distance from a
-learned target, the single-peaked utility of Coombs's unfolding model (Coombs 1964, A Theory of Data), in the
-norm of the paper's d_pref. An MLP fitted on labels that are all ties near its peak can put the peak anywhere the
-ties leave flat; the ideal point reads the same ties as "equally far from the target", which locates it.
+Its form is the paper's MLP, fitted by Bradley-Terry, or an ideal point (``form="ideal-point"``): minus a
+weighted L1 distance from a learned target, the single-peaked utility of Coombs's unfolding model (Coombs 1964, A
+Theory of Data), in the norm of the paper's d_pref, fitted with a learned indifference margin for ties
+(``IdealPoint``). An MLP fitted on labels that are all ties near its peak can put the peak anywhere the ties leave
+flat; the ideal point reads the same ties as "nearer each other than the annotator's threshold", which, with the
+decided labels, locates the target.
 
 Bradley-Terry compares trajectory returns; a return here is the mean of the per-step reward over the valid steps
 (the sum divided by its length), which is the paper's sum at a fixed temperature and keeps trajectories that
 fell early comparable. The paper trains R_H on y in {0, 1} only (Eq. proposed_preference_loss); with ``ties`` a
-"can't decide" is fitted too, as equal returns (target 0.5, B-Pref's equal labels).
+"can't decide" is fitted too: by the MLP as equal returns (target 0.5, B-Pref's equal labels), by the ideal point
+through its margin.
 
 The model is refitted from fresh weights after every reward update with a seed, so a resumed run reproduces an
 uninterrupted one, and its per-step reward is standardised by its mean and spread over the whole normalised
@@ -50,8 +53,8 @@ class PreferenceRewardConfig:
     form: str = "mlp"
     """"mlp" (the paper's) or "ideal-point" (module docstring)."""
     ideal_point_learning_rate: float = 1e-2
-    """The ideal point's target moves across the unit box within the fit's 500 steps; at the MLP's 1e-3 it could
-    travel at most half of it."""
+    """The ideal point's gradient steps refine the search's start (``IdealPoint.start_at``); the rate is the one
+    its fit had before the search, when the target had to cross the box within 500 steps."""
     fit_stride: int = 4
     """Fitting sees every fit_stride-th step of each trajectory: the features move slowly along an episode, so a
     return over a quarter of the steps ranks trajectories as the full one does at a quarter of the cost
@@ -68,31 +71,88 @@ def mlp(inputs: int, hidden: tuple[int, ...], outputs: int) -> nn.Sequential:
 
 
 class IdealPoint(nn.Module):
-    """r(f) = -sum_k w_k |f_k - t_k| on normalised task features, weights w > 0 (softplus). The target starts at
-    the box's centre and, once there are labels, at the centroid of the labels' winners (``start_at``): a fixed
-    start would sit on whichever task's f* it happened to match (Posture's is the centre). The weights start at
-    ``INITIAL_WEIGHT``, where a gap of 0.2 in d_pref (the small threshold's
-    d_disc) is a logit of 1.4: started at 1, Bradley-Terry's ties outweighed the decided labels and the target
-    drifted toward the learned policies (docs/results/README.md, the ideal-point R_H)."""
+    """r(f) = -sum_k w_k |f_k - t_k| on normalised task features, weights w > 0 (softplus), and an indifference
+    margin m >= 0 (softplus) that gives "can't decide" a meaning of its own.
 
-    INITIAL_WEIGHT = 5.0
+    Ties follow the threshold model of paired comparisons (Glenn and David 1960, Biometrics 16(1)) in its logistic
+    form, the ordered logit (McCullagh 1980, JRSS B 42(2)): with D = r(x) - r(i), P(x preferred) = sigmoid(D - m),
+    P(i preferred) = sigmoid(-D - m) and a tie takes the rest. Bradley-Terry's y = 0.5 reads a tie as "equally far
+    from the target", which a pair straddling f* at unequal distances, both within the annotator's threshold,
+    contradicts; the margin reads it as "nearer to each other than the threshold", what Eq. d's annotator means,
+    and learns that threshold from the labels (docs/results/README.md, the ideal-point R_H).
+
+    The likelihood of an L1 distance is piecewise smooth with a local optimum in every cell the labels' features
+    cut the box into, so the fit starts from a global search (``start_at``) and gradient steps only refine it."""
+
+    SEARCH_POINTS = 10201
+    """Targets the search tries: a 101 x 101 grid (0.01 apart) on a two-feature task, 10 a side on four."""
+    SEARCH_SPREADS = (0.005, 0.02, 0.05)
+    SEARCH_MARGINS = tuple(np.linspace(0.0, 0.5, 21))
+    """The search's logistic spreads and margins, in d_pref units (0.2-0.4 are the paper's thresholds)."""
 
     def __init__(self, inputs: int) -> None:
         super().__init__()
         self.target = nn.Parameter(torch.full((inputs,), 0.5))
-        self.raw_weights = nn.Parameter(torch.full((inputs,), float(np.log(np.expm1(self.INITIAL_WEIGHT)))))
+        self.raw_weights = nn.Parameter(torch.zeros(inputs))
+        self.raw_margin = nn.Parameter(torch.zeros(()))
+
+    @property
+    def margin(self) -> torch.Tensor:
+        return nn.functional.softplus(self.raw_margin)
+
+    def indifference(self) -> float:
+        """The margin as a gap in d_pref (the learned counterpart of the annotator's d_disc threshold): the
+        margin over the mean weight times sqrt k, the reward gap per unit of d_pref at equal weights."""
+        weights = nn.functional.softplus(self.raw_weights)
+        return float(self.margin / (weights.mean() * np.sqrt(len(weights))))
 
     def forward(self, inputs: torch.Tensor) -> torch.Tensor:
         weights = nn.functional.softplus(self.raw_weights)
         return -(weights * (inputs - self.target).abs()).sum(-1, keepdim=True)
 
+    def nll(self, logits: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+        """Mean negative log-likelihood of labels y in {0, 0.5, 1} given D = r(x) - r(i)."""
+        m = self.margin
+        x_wins = nn.functional.logsigmoid(logits - m)
+        i_wins = nn.functional.logsigmoid(-logits - m)
+        tie = (torch.sigmoid(logits + m) - torch.sigmoid(logits - m)).clamp_min(1e-12).log()
+        return -torch.where(y == 1.0, x_wins, torch.where(y == 0.0, i_wins, tie)).mean()
+
     def start_at(self, mean_x: torch.Tensor, mean_i: torch.Tensor, y: torch.Tensor) -> None:
-        """Move the target to the centroid of the decided labels' winners, from pairs of mean features (P, k) x
-        (P, k) labelled y; with none decided it stays."""
-        winners = torch.cat([mean_x[y == 1.0], mean_i[y == 0.0]])
-        if len(winners):
-            with torch.no_grad():
-                self.target.copy_(winners.mean(dim=0))
+        """Set target, weights and margin to the most likely on a grid, for pairs of mean features (P, k) x (P, k)
+        labelled y: every grid target, one weight for all features and the margin, each spread and margin of the
+        search (in d_pref units, so the weight is 1 / (spread sqrt k) and the margin margin / spread)."""
+        k = mean_x.shape[-1]
+        side = max(2, round(self.SEARCH_POINTS ** (1.0 / k)))
+        axes = torch.meshgrid(*[torch.linspace(0.0, 1.0, side)] * k, indexing="ij")
+        targets = torch.stack(axes, dim=-1).reshape(-1, k)
+        scale = float(np.sqrt(k))
+        gap = ((targets[:, None] - mean_i).abs().sum(-1) - (targets[:, None] - mean_x).abs().sum(-1)) / scale
+        best = (-float("inf"), 0, 1.0, 0.0)
+        for spread in self.SEARCH_SPREADS:
+            for margin in self.SEARCH_MARGINS:
+                d, m = gap / spread, margin / spread
+                log_p = torch.where(
+                    y == 1.0,
+                    nn.functional.logsigmoid(d - m),
+                    torch.where(
+                        y == 0.0,
+                        nn.functional.logsigmoid(-d - m),
+                        (torch.sigmoid(d + m) - torch.sigmoid(d - m)).clamp_min(1e-12).log(),
+                    ),
+                ).sum(-1)
+                value, index = log_p.max(dim=0)
+                if float(value) > best[0]:
+                    best = (float(value), int(index), spread, float(margin))
+        _, index, spread, margin = best
+        with torch.no_grad():
+            self.target.copy_(targets[index])
+            self.raw_weights.fill_(_softplus_inverse(1.0 / (spread * scale)))
+            self.raw_margin.fill_(_softplus_inverse(max(margin / spread, 1e-3)))
+
+
+def _softplus_inverse(value: float) -> float:
+    return float(value + np.log(-np.expm1(-value)))
 
 
 REWARD_FORMS = ("mlp", "ideal-point")
@@ -198,10 +258,11 @@ class PreferenceRewardModel:
         rate = c.ideal_point_learning_rate if c.form == "ideal-point" else c.learning_rate
         opt = torch.optim.AdamW(self.net.parameters(), lr=rate, weight_decay=c.weight_decay)
         bce = nn.BCEWithLogitsLoss()
+        loss_of = self.net.nll if isinstance(self.net, IdealPoint) else bce
         pseudo_share = []
         for _ in range(c.gradient_steps):
             idx = torch.randint(len(y), (min(c.batch_size, len(y)),), generator=self._generator)
-            loss = bce(self._logits(xi[idx], xv[idx], ii[idx], iv[idx], crop), y[idx])
+            loss = loss_of(self._logits(xi[idx], xv[idx], ii[idx], iv[idx], crop), y[idx])
             if unlabelled is not None and len(unlabelled.y):
                 u = torch.randint(len(unlabelled.y), (c.batch_size,), generator=self._generator)
                 with torch.no_grad():
@@ -218,10 +279,12 @@ class PreferenceRewardModel:
             opt.step()
         with torch.no_grad():
             logits = self._logits(xi, xv, ii, iv, crop=False)
-            stats["loss"] = float(bce(logits, y))
+            stats["loss"] = float(loss_of(logits, y))
             firm = y != 0.5
             if firm.any():
                 stats["accuracy"] = float(((logits[firm] > 0).float() == y[firm]).float().mean())
+            if isinstance(self.net, IdealPoint):
+                stats["indifference"] = self.net.indifference()
         stats["pseudo_labels"] = float(np.mean(pseudo_share)) if pseudo_share else 0.0
         self._update_normaliser()
         return stats
