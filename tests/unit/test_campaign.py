@@ -37,9 +37,10 @@ def write_campaign(folder: Path, text: str, defaults: str = TINY) -> Path:
 def test_the_papers_campaign_expands_to_its_runs_each_once():
     campaign = load_campaign(ROOT / "docs" / "results" / "campaign.toml")
     sizes = {e.name: len(e.runs) for e in campaign.entries}
-    # ex1: 2 methods x 3 thresholds x 5 seeds; the probes and ideal-point variants 3 x 5 each; ablations 4 x 3; calculation time: ex1's
-    # medium runs again, and the baseline at 2 J x 3 seeds; ex3 4 values x 3 seeds each; ex5 2 tasks x 2 x 3; gpt
-    # 2 x 5. ex3's alpha = 5 and beta = 0.6 are ex1's DAPPER at medium, seeds 0-2: 144 named, 118 distinct.
+    # ex1: 2 methods x 3 thresholds x 5 seeds; the probes and ideal-point variants 3 x 5 each; ablations 4 x 3;
+    # calculation time: ex1's medium runs again, and the baseline at 2 J x 3 seeds; ex3 4 values x 3 seeds each;
+    # ex5 2 tasks x 2 x 3; gpt 2 x 5. ex3's alpha = 5 and beta = 0.6 are ex1's DAPPER at medium, seeds 0-2: 144
+    # named, 118 distinct.
     assert sizes == {
         "ex1": 30,
         "ex1-probes": 15,
