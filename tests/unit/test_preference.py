@@ -11,7 +11,7 @@ import torch
 from trainer.annotators import SimulatedAnnotator
 from trainer.annotators.base import Query
 from trainer.features import d_pref, get_task
-from trainer.features.tasks import custom_task
+from trainer.features.tasks import FEATURE_HIGH, FEATURE_LOW, N_FEATURES, custom_task
 from trainer.preference.commands import SEED_COMMAND_RANGE, feature_commands, seed_commands
 from trainer.preference.discriminator import Discriminator, DiscriminatorConfig
 from trainer.preference.features import task_inputs
@@ -351,3 +351,22 @@ def test_ideal_point_finds_f_star_and_the_threshold_from_eq_d_labels_with_ties(t
     target = model.net.target.detach().numpy()
     assert np.abs(target - OFF_CENTRE.target_normalised).sum() / math.sqrt(2) < 0.01
     assert stats["indifference"] == pytest.approx(threshold, abs=0.02)
+
+
+def test_ideal_point_finds_a_gait_tasks_f_star_from_eq_d_labels():
+    """Trot Only has four features, so the search's grid is coarse (10 points a side, 0.11 apart) and the gradient
+    steps carry the fit the last stretch: 100 random pairs of the feature box labelled by Eq. d at 0.2."""
+    task = get_task("trot_only")
+    rng = np.random.default_rng(0)
+
+    def episodes(n: int) -> np.ndarray:
+        return (FEATURE_LOW + rng.uniform(0.0, 1.0, (n, 1, N_FEATURES)) * (FEATURE_HIGH - FEATURE_LOW)).copy()
+
+    fx, fi = episodes(100), episodes(100)
+    ann = SimulatedAnnotator(task, 0.2)
+    y = np.array([ann.label(Query(k, 1, "x", 0, "i", 0, fx[k], fi[k])) for k in range(100)])
+    model = PreferenceRewardModel(task, 0, IDEAL)
+    stats = model.fit(PreferencePairs(fx, fi, y))
+    target = model.net.target.detach().numpy()
+    assert np.abs(target - task.target_normalised).sum() / 2.0 < 0.02
+    assert stats["indifference"] == pytest.approx(0.2, abs=0.03)
