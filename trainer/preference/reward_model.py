@@ -112,11 +112,7 @@ class IdealPoint(nn.Module):
 
     def nll(self, logits: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
         """Mean negative log-likelihood of labels y in {0, 0.5, 1} given D = r(x) - r(i)."""
-        m = self.margin
-        x_wins = nn.functional.logsigmoid(logits - m)
-        i_wins = nn.functional.logsigmoid(-logits - m)
-        tie = (torch.sigmoid(logits + m) - torch.sigmoid(logits - m)).clamp_min(1e-12).log()
-        return -torch.where(y == 1.0, x_wins, torch.where(y == 0.0, i_wins, tie)).mean()
+        return -label_log_likelihood(logits, self.margin, y).mean()
 
     def start_at(self, mean_x: torch.Tensor, mean_i: torch.Tensor, y: torch.Tensor) -> None:
         """Set target, weights and margin to the most likely on a grid, for pairs of mean features (P, k) x (P, k)
@@ -131,16 +127,7 @@ class IdealPoint(nn.Module):
         best = (-float("inf"), 0, 1.0, 0.0)
         for spread in self.SEARCH_SPREADS:
             for margin in self.SEARCH_MARGINS:
-                d, m = gap / spread, margin / spread
-                log_p = torch.where(
-                    y == 1.0,
-                    nn.functional.logsigmoid(d - m),
-                    torch.where(
-                        y == 0.0,
-                        nn.functional.logsigmoid(-d - m),
-                        (torch.sigmoid(d + m) - torch.sigmoid(d - m)).clamp_min(1e-12).log(),
-                    ),
-                ).sum(-1)
+                log_p = label_log_likelihood(gap / spread, margin / spread, y).sum(-1)
                 value, index = log_p.max(dim=0)
                 if float(value) > best[0]:
                     best = (float(value), int(index), spread, float(margin))
@@ -149,6 +136,14 @@ class IdealPoint(nn.Module):
             self.target.copy_(targets[index])
             self.raw_weights.fill_(_softplus_inverse(1.0 / (spread * scale)))
             self.raw_margin.fill_(_softplus_inverse(max(margin / spread, 1e-3)))
+
+
+def label_log_likelihood(logits: torch.Tensor, margin: torch.Tensor | float, y: torch.Tensor) -> torch.Tensor:
+    """log P(y) per pair under the threshold model, for D = r(x) - r(i) (..., P) and labels y (P,)."""
+    x_wins = nn.functional.logsigmoid(logits - margin)
+    i_wins = nn.functional.logsigmoid(-logits - margin)
+    tie = (torch.sigmoid(logits + margin) - torch.sigmoid(logits - margin)).clamp_min(1e-12).log()
+    return torch.where(y == 1.0, x_wins, torch.where(y == 0.0, i_wins, tie))
 
 
 def _softplus_inverse(value: float) -> float:
