@@ -5,7 +5,8 @@ threshold, had t been f*, gives every label the run got (its ``queries.jsonl``: 
 label). The consistent set after each iteration, and the largest d_pref from the true f* within it, bound what
 any R_H that knew the annotator's rule could conclude. ``--refit`` then refits R_H on the same labels with each
 form (the paper's MLP, the ideal point) as the loop does, from the run's trajectory banks (the run's folder as
-``dapper run`` left it), and prints the d_pref of each form's peak:
+``dapper run`` left it), and prints the d_pref of each form's peak (on an 81 x 81 grid) and, for the run's own form,
+how far the next learned policy landed from the peak (on the fine grid):
 
     .venv/bin/python scripts/label_information.py runs/dapper_small_s0 --refit
 
@@ -28,16 +29,16 @@ import numpy as np
 
 from trainer.features import d_pref, get_task
 from trainer.features.tasks import FEATURE_HIGH, FEATURE_LOW, N_FEATURES, normalise, unnamed
-from trainer.loop.config import ExperimentConfig
+from trainer.loop.config import ExperimentConfig, read_jsonl
 from trainer.loop.landscape import reward_grid
 from trainer.preference.reward_model import PreferencePairs, PreferenceRewardConfig, PreferenceRewardModel
 
 GRID = 201
 """Grid points per normalised feature: 0.005 apart, a d_pref step of 0.0035 along one feature of Posture."""
 FORMS = {"mlp": "dapper", "ideal-point": "dapper-ideal"}
+"""R_H's form and a method that fits it (the loop's other parts do not enter the refit)."""
 BT_WEIGHTS = (5.0, 10.0, 20.0, 50.0, 100.0)
 """Bradley-Terry logits per unit of d_pref tried for the grid's y = 0.5 reading (its scale is free)."""
-"""R_H's form and a method that fits it (the loop's other parts do not enter the refit)."""
 
 
 def consistent_targets(rows: list[dict], task, threshold: float, upto: int) -> np.ndarray:
@@ -79,6 +80,15 @@ def half_tie_optimum(fx: np.ndarray, fi: np.ndarray, y: np.ndarray) -> np.ndarra
     return where
 
 
+def peak_distance(model: PreferenceRewardModel, task, features: dict[str, float]) -> float:
+    """A policy's d_pref-like distance from R_H's peak on the fine grid: how far the learner landed from where
+    R_H sent it (the diversity term pulls it off, and no learner is exact)."""
+    points, values = reward_grid(model, task, GRID)
+    peak = normalise(points[int(np.argmax(values))][task.indices], task.indices)
+    policy = normalise(unnamed(features)[task.indices], task.indices)
+    return float(np.abs(peak - policy).sum() / np.sqrt(len(task.indices)))
+
+
 def ideal_point_fit(fx: np.ndarray, fi: np.ndarray, y: np.ndarray, task) -> tuple[np.ndarray, float]:
     """The ideal point's target and margin (a d_pref gap) fitted on one-step trajectories of the features."""
 
@@ -106,6 +116,7 @@ def main() -> None:
     rows = [json.loads(line) for line in (args.run / "queries.jsonl").read_text().splitlines()]
     rows = [r for r in rows if r["y"] is not None]
     experiments = {}
+    learned = {it["iteration"]: it["features"] for it in read_jsonl(args.run / "iterations.jsonl")}
     if args.refit:
         from trainer.loop.experiment import Experiment
 
@@ -120,6 +131,8 @@ def main() -> None:
             model, _ = experiment.reward_model(upto)
             points, values = reward_grid(model, task, 81)
             line += f" | {form} peak {float(d_pref(points[int(np.argmax(values))], task)):.4f}"
+            if FORMS[form] == config.method and upto + 1 in learned:
+                line += f" (next policy {peak_distance(model, task, learned[upto + 1]):.4f} from it)"
         if args.ideal:
             fx, fi, y = label_arrays(rows, task, upto)
             target, margin = ideal_point_fit(fx, fi, y, task)
