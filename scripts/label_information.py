@@ -46,10 +46,9 @@ def consistent_targets(rows: list[dict], task, threshold: float, upto: int) -> n
     fx, fi, y = label_arrays(rows, task, upto)
     targets = grid_targets(len(task.indices))
     keep = np.ones(len(targets), bool)
-    scale = np.sqrt(len(task.indices))
     for a, b, label in zip(fx, fi, y, strict=True):
-        ea, eb = np.abs(targets - a).sum(1) / scale, np.abs(targets - b).sum(1) / scale
-        said = np.where(np.abs(ea - eb) <= threshold, 0.5, np.where(ea < eb, 1.0, 0.0))
+        gap = target_gaps(targets, a[None], b[None])[:, 0]
+        said = np.where(np.abs(gap) <= threshold, 0.5, np.where(gap > 0, 1.0, 0.0))
         keep &= said == label
     return targets[keep]
 
@@ -67,10 +66,17 @@ def grid_targets(k: int, points: int = GRID) -> np.ndarray:
     return np.stack(axes, axis=-1).reshape(-1, k)
 
 
+def target_gaps(targets: np.ndarray, fx: np.ndarray, fi: np.ndarray) -> np.ndarray:
+    """d_pref(i) - d_pref(x) of every pair (P, k) x (P, k) had each target (M, k) been f*: (M, P), positive where
+    x is nearer."""
+    scale = np.sqrt(targets.shape[1])
+    return np.abs(targets[:, None] - fi).sum(-1) / scale - np.abs(targets[:, None] - fx).sum(-1) / scale
+
+
 def half_tie_optimum(fx: np.ndarray, fi: np.ndarray, y: np.ndarray) -> np.ndarray:
     """The grid target of the largest Bradley-Terry likelihood, ties as y = 0.5, at equal weights."""
-    targets, scale = grid_targets(fx.shape[1], 101), np.sqrt(fx.shape[1])
-    gap = (np.abs(targets[:, None] - fi).sum(-1) - np.abs(targets[:, None] - fx).sum(-1)) / scale
+    targets = grid_targets(fx.shape[1], 101)
+    gap = target_gaps(targets, fx, fi)
     best, where = -np.inf, targets[0]
     for weight in BT_WEIGHTS:
         p = np.clip(1.0 / (1.0 + np.exp(-weight * gap)), 1e-12, 1.0 - 1e-12)
@@ -113,8 +119,7 @@ def main() -> None:
     task, threshold = get_task(config.task), float(config.threshold)
     if len(task.indices) > 3:
         raise SystemExit(f"{task.name} has {len(task.indices)} features; the grid covers tasks of at most 3")
-    rows = [json.loads(line) for line in (args.run / "queries.jsonl").read_text().splitlines()]
-    rows = [r for r in rows if r["y"] is not None]
+    rows = [r for r in read_jsonl(args.run / "queries.jsonl") if r["y"] is not None]
     experiments = {}
     learned = {it["iteration"]: it["features"] for it in read_jsonl(args.run / "iterations.jsonl")}
     if args.refit:
