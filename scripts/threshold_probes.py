@@ -7,7 +7,9 @@ its policy's mean features plus noise, the next policy lands exactly on R_H's pe
 they are put, and the simulated annotator's threshold is known (the loop's `dapper-probes` has to find it). The offset
 is a multiple of the feature change that moves d_pref by the threshold: ``calibrated`` (1.05, so that a pair is
 decided on the side away from f* and a tie on the side toward it), ``far`` (2.0, always decided) and ``near``
-(0.5, always a tie) as controls. Prints the d_pref of R_H's peak each round:
+(0.5, always a tie) as controls. ``--moves diagonal`` moves every task feature at once by an equal share of the
+offset (four probes on Posture, one per sign pair), the only probes that reach the large threshold's d_pref from
+near a mid-box f*; ``--form`` picks R_H's form. Prints the d_pref of R_H's peak each round:
 
     .venv/bin/python scripts/threshold_probes.py docs/results/runs/posture/dapper_small_s2/queries.jsonl calibrated
 """
@@ -15,6 +17,7 @@ decided on the side away from f* and a tie on the side toward it), ``far`` (2.0,
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 from pathlib import Path
 
@@ -48,6 +51,8 @@ def main() -> None:
     parser.add_argument("--threshold", default="small", choices=sorted(THRESHOLDS))
     parser.add_argument("--rounds", type=int, default=8)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--moves", default="single", choices=("single", "diagonal"))
+    parser.add_argument("--form", default="mlp", choices=("mlp", "ideal-point"))
     args = parser.parse_args()
     task, threshold = get_task("posture"), THRESHOLDS[args.threshold]
     rng = np.random.default_rng(args.seed)
@@ -60,24 +65,30 @@ def main() -> None:
         n: threshold * np.sqrt(len(task.targets)) * (FEATURE_HIGH[k] - FEATURE_LOW[k])
         for n, k in ((n, FEATURE_INDEX[n]) for n in task.feature_names)
     }
+    if args.moves == "single":
+        moves = [{n: sign * change} for n, change in per_threshold.items() for sign in (1.0, -1.0)]
+    else:
+        share = 1.0 / len(per_threshold)
+        signs = itertools.product((1.0, -1.0), repeat=len(per_threshold))
+        moves = [{n: s * share * c for s, (n, c) in zip(sign, per_threshold.items(), strict=True)} for sign in signs]
     found = []
     for round_ in range(args.rounds):
-        model = PreferenceRewardModel(task, args.seed, PreferenceRewardConfig(ties=True))
+        model = PreferenceRewardModel(task, args.seed, PreferenceRewardConfig(ties=True, form=args.form))
         model.fit(PreferencePairs(np.stack(fx), np.stack(fi), np.array(y)))
         points, values = reward_grid(model, task, size=161)
         best = points[int(np.argmax(values))]
         found.append(float(d_pref(best, task)))
         shown = ", ".join(f"{n} {best[FEATURE_INDEX[n]]:.2f}" for n in task.feature_names)
         print(f"round {round_}: {len(y)} labels, R_H's peak at {shown}: d_pref {found[-1]:.4f}", flush=True)
-        for name, change in per_threshold.items():
-            for sign in (1.0, -1.0):
-                probe = best.copy()
-                probe[FEATURE_INDEX[name]] += sign * OFFSETS[args.mode] * change
-                for _ in range(2):
-                    a, b = trajectory(best, rng), trajectory(probe, rng)
-                    fx.append(a)
-                    fi.append(b)
-                    y.append(annotator.label(Query(len(y), round_, "best", 0, "probe", 0, a, b)))
+        for move in moves:
+            probe = best.copy()
+            for name, change in move.items():
+                probe[FEATURE_INDEX[name]] += OFFSETS[args.mode] * change
+            for _ in range(2):
+                a, b = trajectory(best, rng), trajectory(probe, rng)
+                fx.append(a)
+                fi.append(b)
+                y.append(annotator.label(Query(len(y), round_, "best", 0, "probe", 0, a, b)))
     print(f"{args.mode}: d_pref of R_H's peak by round {' '.join(f'{v:.4f}' for v in found)}")
 
 

@@ -1,4 +1,5 @@
-"""Threshold probes (``dapper-probes``): the staircase by hand, and the loop's probes on the tiny preset."""
+"""Threshold probes (``dapper-probes``, ``dapper-ideal-probes``): the staircase and the margin's shift by hand,
+and the loop's probes on the tiny preset."""
 
 from __future__ import annotations
 
@@ -20,7 +21,16 @@ from trainer.features.tasks import (
 )
 from trainer.loop.config import ExperimentConfig, read_jsonl
 from trainer.loop.experiment import Experiment, run_experiment
-from trainer.loop.probes import COARSE, FIRST_RANK, STEP, label_distance, next_shift
+from trainer.loop.probes import (
+    COARSE,
+    FIRST_RANK,
+    OVERSHOOT,
+    STEP,
+    FittedMargin,
+    diagonals,
+    label_distance,
+    next_shift,
+)
 from trainer.preference.archive import ArchiveEntry, PolicyArchive
 from trainer.preference.commands import FEATURE_ACTIONS
 
@@ -47,7 +57,7 @@ def row(x: str, i: str, y: float, dx: float, di: float) -> dict:
 
 def probe_entry(policy_id: str, iteration: int, shift: float) -> ArchiveEntry:
     return ArchiveEntry(
-        policy_id, "probe", iteration, table(0.5, 0.5), 0.0, {"of": "x", "column": 0, "sign": 1, "shift": shift}
+        policy_id, "probe", iteration, table(0.5, 0.5), 0.0, {"of": "x", "columns": [0], "signs": [1], "shift": shift}
     )
 
 
@@ -93,12 +103,35 @@ def test_the_staircase_steps_down_after_a_decided_probe_and_up_after_ties(tmp_pa
     assert next_shift(archive, far, POSTURE) == 1.0  # never past a feature's whole range
 
 
-def probe_config(max_queries: int) -> ExperimentConfig:
-    # Threshold 0.05: most seed pairs are told apart, so the first probes come in iteration 1.
+def test_margin_probes_stand_just_past_the_fitted_margin_along_every_feature(tmp_path):
+    asked = []
+
+    def margin(labels, upto):
+        asked.append(upto)
+        return 0.2 if labels else None
+
+    placement = FittedMargin(POSTURE, margin)
+    # Posture's two features: the four sign combinations, each moving height and incline at once.
+    height, incline = (int(c) for c in POSTURE.indices)
+    assert (
+        sorted(placement.directions)
+        == sorted(((height, a), (incline, b)) for a in (1, -1) for b in (1, -1))
+        == sorted(diagonals(POSTURE))
+    )
+    archive = PolicyArchive(tmp_path)
+    # 0.2 in d_pref is an L1 of 0.2 sqrt 2 on two features; the probes stand 5 % past it, R_H's fit before iteration 3.
+    assert OVERSHOOT == 1.05
+    assert placement.shift(archive, [row("a", "b", 0.5, 0.1, 0.0)], 3) == pytest.approx(1.05 * 0.2 * np.sqrt(2))
+    assert asked == [2]
+    assert placement.shift(archive, [], 1) is None
+
+
+def probe_config(max_queries: int, method: str = "dapper-probes", threshold: float = 0.05) -> ExperimentConfig:
+    # Threshold 0.05: most seed pairs are told apart, so the staircase's first probes come in iteration 1.
     return ExperimentConfig(
-        method="dapper-probes",
+        method=method,
         preset="tiny",
-        threshold=0.05,
+        threshold=threshold,
         max_queries=max_queries,
         nthread=2,
         seed_policies=6,
@@ -129,11 +162,12 @@ def test_probes_move_one_feature_of_the_new_policy_and_a_crashed_iteration_redoe
             base = archive.policy(policy["policy_id"])
             base = base(np.zeros((1, base.meta["num_obs"])))[0]
             changed = np.flatnonzero(~np.isclose(moved, base, atol=1e-6))
-            assert set(changed) <= set(FEATURE_ACTIONS[FEATURE_NAMES[place["column"]]]) and len(changed)
+            [column], [sign] = place["columns"], place["signs"]
+            assert set(changed) <= set(FEATURE_ACTIONS[FEATURE_NAMES[column]]) and len(changed)
             # ... and its measured feature moved that way (by as much as the controller allows: a body raised far
             # also tilts, so the other feature may move too).
             step = normalise(unnamed(entry["features"])) - normalise(unnamed(policy["features"]))
-            assert place["sign"] * step[place["column"]] > 0.05
+            assert sign * step[column] > 0.05
     pairs = [frozenset((q["policy_x"], q["policy_i"])) for q in queries]
     assert len(set(pairs)) == len(pairs)
     # A crash after iteration 1's probes joined the archive, before its line: the resumed run redoes them exactly.
@@ -152,3 +186,39 @@ def test_probes_move_one_feature_of_the_new_policy_and_a_crashed_iteration_redoe
     resumed.run()
     assert read_jsonl(part / "queries.jsonl") == queries
     assert [it["d_pref"] for it in read_jsonl(part / "iterations.jsonl")] == [it["d_pref"] for it in iterations]
+
+
+def test_margin_probes_move_every_feature_of_the_new_policy_by_the_fitted_margin(tmp_path):
+    run_experiment(probe_config(18, "dapper-ideal-probes", threshold=0.2), tmp_path)
+    iterations, queries = read_jsonl(tmp_path / "iterations.jsonl"), read_jsonl(tmp_path / "queries.jsonl")
+    entries = {e["policy_id"]: e for e in json.loads((tmp_path / "policies" / "index.json").read_text())}
+    archive = PolicyArchive(tmp_path / "policies")
+    assert [it["iteration"] for it in iterations] == [1, 2]
+    # Iteration 2's probes stand OVERSHOOT x the margin that iteration 1's reward update fitted, as an L1 over two.
+    margin = iterations[0]["reward_model"]["indifference"]
+    assert iterations[1]["probe_shift"] == pytest.approx(OVERSHOOT * margin * np.sqrt(2))
+    for it in iterations:
+        i = it["iteration"]
+        probes = [q for q in queries if q["iteration"] == i and q["policy_x"].startswith(f"probe-{i:04d}-")]
+        assert 1 <= len(probes) == it["probes"] <= 6 // 2
+        for q in probes:
+            entry, policy = entries[q["policy_x"]], entries[q["policy_i"]]
+            place = entry["probe"]
+            assert place["of"] == policy["policy_id"] == f"it-{i:04d}"
+            assert sorted(place["columns"]) == sorted(int(c) for c in POSTURE.indices)
+            # Both features' commands moved, nothing else ...
+            moved = np.array(archive.policy(q["policy_x"]).meta["action"])
+            base = archive.policy(policy["policy_id"])
+            base = base(np.zeros((1, base.meta["num_obs"])))[0]
+            changed = set(np.flatnonzero(~np.isclose(moved, base, atol=1e-6)))
+            for column in place["columns"]:
+                dims = set(FEATURE_ACTIONS[FEATURE_NAMES[column]])
+                assert changed & dims
+                changed -= dims
+            assert not changed
+            # ... and the probe's measured features moved each its own way, by its share of the shift within the
+            # secant's error (0.8-1.2 x measured).
+            step = normalise(unnamed(entry["features"])) - normalise(unnamed(policy["features"]))
+            share = place["shift"] / len(place["columns"])
+            for column, sign in zip(place["columns"], place["signs"], strict=True):
+                assert 0.5 * share < sign * step[column] < 1.5 * share

@@ -25,10 +25,11 @@ class Method:
     """SURF: temporal cropping of both sides of every training pair."""
     reward_form: str = "mlp"
     """R_H's form (``trainer.preference.reward_model``): the paper's MLP or an ideal point."""
-    probes: bool = False
+    probes: str | None = None
     """Up to half of every iteration's queries ask the new policy against probe policies placed about one annotator
-    threshold away from it along each task feature, the distance a staircase on their answers (``trainer.loop.
-    probes``)."""
+    threshold away from it (``trainer.loop.probes``): "staircase" (along each task feature, the distance a
+    staircase on their answers) or "margin" (along every task feature at once, the distance R_H's fitted
+    indifference margin; an ideal-point R_H only); None for no probes."""
     description: str = ""
 
     @property
@@ -78,7 +79,7 @@ METHODS: dict[str, Method] = {
             "fresh-ppo",
             "policy-to-policy",
             "discriminator",
-            probes=True,
+            probes="staircase",
             description="DAPPER + threshold probes: probes one staircase threshold either side of the new policy",
         ),
         Method(
@@ -88,6 +89,15 @@ METHODS: dict[str, Method] = {
             "discriminator",
             reward_form="ideal-point",
             description="DAPPER with R_H an ideal point: minus a weighted L1 distance from a learned target",
+        ),
+        Method(
+            "dapper-ideal-probes",
+            "fresh-ppo",
+            "policy-to-policy",
+            "discriminator",
+            reward_form="ideal-point",
+            probes="margin",
+            description="dapper-ideal + probes just past R_H's fitted margin, every task feature moved at once",
         ),
     )
 }

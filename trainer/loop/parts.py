@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import partial
 
 from trainer.features.tasks import Task
 from trainer.loop.config import ExperimentConfig
 from trainer.loop.diversity import DiscriminatorDiversity, DistanceDiversity, DiversityTerm, NoDiversity
 from trainer.loop.learners import LEARNERS, LearnerContext, PolicyLearner, SeedFn
 from trainer.loop.methods import Method
-from trainer.loop.probes import WithProbes
+from trainer.loop.probes import FittedMargin, Staircase, WithProbes
 from trainer.loop.queries import PolicyToPolicy, QueryMaker, WithinPolicy
 from trainer.loop.reward_update import RewardUpdate
 from trainer.preference.archive import PolicyArchive
@@ -34,8 +36,6 @@ def build_parts(
         query_maker: QueryMaker = PolicyToPolicy(
             QuerySampler(cfg.alpha), training, task, seed, cfg.seed_policies, cfg.seed_design
         )
-        if method.probes:
-            query_maker = WithProbes(query_maker, training, task, seed)
     else:
         query_maker = WithinPolicy(training, seed)
     diversity: DiversityTerm = NoDiversity()
@@ -53,4 +53,14 @@ def build_parts(
         training.episode_length,
         cfg.queries_per_iteration,
     )
+    if method.probes == "staircase":
+        query_maker = WithProbes(query_maker, training, task, seed, Staircase(task))
+    elif method.probes == "margin":
+        query_maker = WithProbes(query_maker, training, task, seed, FittedMargin(task, partial(fitted_margin, update)))
     return MethodParts(learner, query_maker, diversity, update)
+
+
+def fitted_margin(update: RewardUpdate, labels: Sequence[dict], upto: int) -> float | None:
+    """R_H's indifference margin fitted on the labels of iterations 0..upto (the loop's latest fit, cached), None
+    for an R_H without one."""
+    return update.models(list(labels), upto)[2].get("reward_model", {}).get("indifference")

@@ -25,6 +25,15 @@ it placed the threshold 1.2-2.4 times too far (docs/results/README.md).
 A probe is the new policy's gait command with one feature's commands moved so that the measured feature moves
 by the shift, the command step found by the secant through one short trial rollout. Probes are fixed commands
 like the seed policies: nothing is trained, and the new policy stays trained from scratch.
+
+``dapper-ideal-probes`` places its probes from R_H's own estimate instead (``FittedMargin``): the ideal point's
+indifference margin is a fitted threshold in d_pref, so no staircase is needed, and each probe moves every task
+feature at once by an equal share of the shift. Why: a probe has to differ from its policy by more than the
+threshold in d_pref to be decided at all, and one feature alone cannot get there from near a mid-box f* at the
+large threshold (Posture: moving the height from 45 cm to the box's end changes d_pref by 0.35 < 0.4), so every
+one-feature probe is a tie that says nothing; a diagonal move gets there within the box. An idealised offline
+check (``scripts/threshold_probes.py ... --moves diagonal --form ideal-point --threshold large``) moved the ideal
+point's peak from 0.0265 to 0.0044 in three rounds where one-feature probes left it at 0.0265.
 """
 
 from __future__ import annotations
@@ -59,22 +68,36 @@ TRIAL_EPISODES = 16
 MIN_SLOPE = 0.02
 """Least normalised feature change per action unit for a command to count as moving its feature (a command at
 the end of its range moves it less, or not at all: that direction is skipped)."""
+OVERSHOOT = 1.05
+"""``FittedMargin``'s probes stand this many fitted margins from their policy in d_pref: just past the threshold,
+so a probe on the far side of f* is decided and one toward it a tie (the offline check's 1.05)."""
+
+Moves = tuple[tuple[int, int], ...]
+"""A probe direction: (table column, sign) of every feature it moves, each by an equal share of the shift."""
 
 
 @dataclass(frozen=True)
 class Placement:
-    """Where a probe stands: ``shift`` (normalised units of the table column ``column``, in ``sign``'s
-    direction) from the learned policy ``of``."""
+    """Where a probe stands: ``shift`` (L1 in normalised task features, shared equally by the table ``columns``,
+    each in its ``signs``' direction) from the learned policy ``of``."""
 
     of: str
-    column: int
-    sign: int
+    columns: list[int]
+    signs: list[int]
     shift: float
 
 
-def directions(task: Task) -> list[tuple[int, int]]:
-    """(table column, sign) of each probe direction: both ways along each task feature."""
-    return [(int(c), s) for c in task.indices for s in (1, -1)]
+def directions(task: Task) -> list[Moves]:
+    """The staircase's probe directions: both ways along each task feature."""
+    return [((int(c), s),) for c in task.indices for s in (1, -1)]
+
+
+def diagonals(task: Task) -> list[Moves]:
+    """``FittedMargin``'s probe directions: every task feature at once, one direction per combination of signs."""
+    return [
+        tuple(zip(map(int, task.indices), signs, strict=True))
+        for signs in itertools.product((1, -1), repeat=len(task.indices))
+    ]
 
 
 def label_distance(row: dict, task: Task) -> float:
@@ -98,15 +121,52 @@ def next_shift(archive: PolicyArchive, labels: Sequence[dict], task: Task) -> fl
     return distances[FIRST_RANK - 1] if len(distances) >= FIRST_RANK else None
 
 
+class Staircase:
+    """``dapper-probes``: one feature per probe, at the staircase's shift (``next_shift``)."""
+
+    def __init__(self, task: Task) -> None:
+        self.task = task
+        self.directions = directions(task)
+
+    def shift(self, archive: PolicyArchive, labels: Sequence[dict], iteration: int) -> float | None:
+        return next_shift(archive, labels, self.task)
+
+
+class FittedMargin:
+    """``dapper-ideal-probes``: every task feature per probe, ``OVERSHOOT`` fitted margins away in d_pref.
+
+    ``margin(labels, upto)`` is R_H's indifference margin (d_pref units) fitted on the labels of iterations
+    0..upto, None when R_H has none; the shift is its L1 counterpart, sqrt k times it on k task features."""
+
+    def __init__(self, task: Task, margin: Callable[[Sequence[dict], int], float | None]) -> None:
+        self.task, self.margin = task, margin
+        self.directions = diagonals(task)
+
+    def shift(self, archive: PolicyArchive, labels: Sequence[dict], iteration: int) -> float | None:
+        margin = self.margin(labels, iteration - 1)
+        return None if margin is None else OVERSHOOT * margin * float(np.sqrt(len(self.task.indices)))
+
+
+ProbePlacement = Staircase | FittedMargin
+
+
 class WithProbes(AroundMaker):
     """A policy-to-policy query maker whose every iteration asks up to half its batch as threshold probes: the
-    new policy against probe policies placed ``next_shift`` from it, one per direction (a random subset of the
-    directions when the task has more than half a batch of them); the rest of the batch is the inner maker's."""
+    new policy against probe policies placed at the ``placement``'s shift from it, one per direction (a random
+    subset of its directions when there are more than half a batch of them); the rest of the batch is the inner
+    maker's."""
 
-    def __init__(self, inner: QueryMaker, training: TrainingConfig, task: Task, seed: Callable[..., int]) -> None:
+    def __init__(
+        self,
+        inner: QueryMaker,
+        training: TrainingConfig,
+        task: Task,
+        seed: Callable[..., int],
+        placement: ProbePlacement,
+    ) -> None:
         """``training`` uses the command learner (``ExperimentConfig.validated`` refuses other presets)."""
         super().__init__(inner)
-        self.training, self.task, self.seed = training, task, seed
+        self.training, self.task, self.seed, self.placement = training, task, seed, placement
 
     def make(
         self,
@@ -120,7 +180,7 @@ class WithProbes(AroundMaker):
         asked: set[frozenset[str]],
         labels: Sequence[dict],
     ) -> tuple[list[Query], dict]:
-        shift = next_shift(archive, labels, self.task)
+        shift = self.placement.shift(archive, labels, iteration)
         made = self.probes(archive, iteration, current, shift, n // 2, rng) if shift is not None else []
         episodes = len(archive.features(current))
         pairs = [(p, int(rng.integers(len(archive.features(p)))), int(rng.integers(episodes))) for p in made]
@@ -135,8 +195,10 @@ class WithProbes(AroundMaker):
         self, archive: PolicyArchive, iteration: int, current: str, shift: float, count: int, rng: np.random.Generator
     ) -> list[str]:
         """Up to ``count`` probe policies of ``current`` at ``shift``, added to the archive (ids
-        ``probe-IIII-NN``)."""
-        options = directions(self.task)
+        ``probe-IIII-NN``). Each direction's command steps come from the secant through one trial rollout that
+        moves all of its features' commands by ``TRIAL_STEP``; a direction in which a feature hardly moves is
+        skipped."""
+        options = self.placement.directions
         if len(options) > count:
             options = [options[k] for k in sorted(rng.choice(len(options), count, replace=False))]
         policy = archive.policy(current)
@@ -144,28 +206,32 @@ class WithProbes(AroundMaker):
         base = normalise(unnamed(archive.entries[current].features))
         trials = min(TRIAL_EPISODES, self.training.eval_episodes)
         made = []
-        for k, (column, sign) in enumerate(options):
-            dims = FEATURE_ACTIONS[FEATURE_NAMES[column]]
+        for k, moves in enumerate(options):
+            dims = [FEATURE_ACTIONS[FEATURE_NAMES[column]] for column, _ in moves]
             trial = command.copy()
-            trial[dims] = np.clip(trial[dims] + sign * TRIAL_STEP, -1.0, 1.0)
-            step = trial[dims[0]] - command[dims[0]]
-            moved = self._features(seed_policy(trial), trials, ("probe-trial", iteration, k))[0]
-            slope = (normalise(moved)[column] - base[column]) / step if step else 0.0
-            if not abs(slope) >= MIN_SLOPE:
-                continue
+            for d, (_, sign) in zip(dims, moves, strict=True):
+                trial[d] = np.clip(trial[d] + sign * TRIAL_STEP, -1.0, 1.0)
+            moved = normalise(self._features(seed_policy(trial), trials, ("probe-trial", iteration, k))[0])
             probe = command.copy()
-            probe[dims] = np.clip(command[dims] + sign * shift / slope, -1.0, 1.0)
-            probe_policy = seed_policy(probe)
-            f_probe, rollout = self._features(probe_policy, self.training.eval_episodes, ("probe", iteration, k))
-            placement = asdict(Placement(current, column, sign, shift))
-            probe_id = f"probe-{iteration:04d}-{k:02d}"
-            error = float(d_pref(f_probe, self.task))
-            archive.add(
-                ArchiveEntry(probe_id, "probe", iteration, named(f_probe), error, placement),
-                probe_policy,
-                rollout,
-            )
-            made.append(probe_id)
+            for d, (column, sign) in zip(dims, moves, strict=True):
+                step = trial[d[0]] - command[d[0]]
+                slope = (moved[column] - base[column]) / step if step else 0.0
+                if not abs(slope) >= MIN_SLOPE:
+                    break
+                probe[d] = np.clip(command[d] + sign * shift / len(moves) / slope, -1.0, 1.0)
+            else:
+                probe_policy = seed_policy(probe)
+                f_probe, rollout = self._features(probe_policy, self.training.eval_episodes, ("probe", iteration, k))
+                columns, signs = [column for column, _ in moves], [sign for _, sign in moves]
+                placement = asdict(Placement(current, columns, signs, shift))
+                probe_id = f"probe-{iteration:04d}-{k:02d}"
+                error = float(d_pref(f_probe, self.task))
+                archive.add(
+                    ArchiveEntry(probe_id, "probe", iteration, named(f_probe), error, placement),
+                    probe_policy,
+                    rollout,
+                )
+                made.append(probe_id)
         return made
 
     def _features(self, policy: Policy, episodes: int, key: tuple) -> tuple[np.ndarray, Rollout]:
