@@ -37,14 +37,16 @@ def write_campaign(folder: Path, text: str, defaults: str = TINY) -> Path:
 def test_the_papers_campaign_expands_to_its_runs_each_once():
     campaign = load_campaign(ROOT / "docs" / "results" / "campaign.toml")
     sizes = {e.name: len(e.runs) for e in campaign.entries}
-    # ex1: 2 methods x 3 thresholds x 5 seeds; the probes and ideal-point variants 3 x 5 each; ablations 4 x 3;
+    # ex1: 2 methods x 3 thresholds x 5 seeds; the probes, ideal-point and ideal-point-with-probes variants 3 x 5
+    # each; ablations 4 x 3;
     # calculation time: ex1's medium runs again, and the baseline at 2 J x 3 seeds; ex3 4 values x 3 seeds each;
-    # ex5 2 tasks x 2 x 3; gpt 2 x 5. ex3's alpha = 5 and beta = 0.6 are ex1's DAPPER at medium, seeds 0-2: 144
-    # named, 118 distinct.
+    # ex5 2 tasks x 2 x 3; gpt 2 x 5. ex3's alpha = 5 and beta = 0.6 are ex1's DAPPER at medium, seeds 0-2: 159
+    # named, 133 distinct.
     assert sizes == {
         "ex1": 30,
         "ex1-probes": 15,
         "ex1-ideal": 15,
+        "ex1-ideal-probes": 15,
         "ex1-ablations": 12,
         "calculation-time": 10,
         "calculation-time-J": 6,
@@ -53,7 +55,7 @@ def test_the_papers_campaign_expands_to_its_runs_each_once():
         "ex5": 12,
         "gpt": 10,
     }
-    assert len(campaign.plans) == 118
+    assert len(campaign.plans) == 133
     shared = {p.name: p.entries for p in campaign.plans if len(p.entries) > 1}
     medium = ("ex1", "calculation-time")
     assert shared == {
