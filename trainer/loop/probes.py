@@ -31,9 +31,8 @@ indifference margin is a fitted threshold in d_pref, so no staircase is needed, 
 feature at once by an equal share of the shift. Why: a probe has to differ from its policy by more than the
 threshold in d_pref to be decided at all, and one feature alone cannot get there from near a mid-box f* at the
 large threshold (Posture: moving the height from 45 cm to the box's end changes d_pref by 0.35 < 0.4), so every
-one-feature probe is a tie that says nothing; a diagonal move gets there within the box. An idealised offline
-check (``scripts/threshold_probes.py ... --moves diagonal --form ideal-point --threshold large``) moved the ideal
-point's peak from 0.0265 to 0.0044 in three rounds where one-feature probes left it at 0.0265.
+one-feature probe is a tie that says nothing; a diagonal move gets there within the box (the offline check,
+``scripts/threshold_probes.py --moves diagonal``, and the loop's runs: docs/results/README.md).
 """
 
 from __future__ import annotations
