@@ -126,6 +126,14 @@ def test_margin_probes_stand_just_past_the_fitted_margin_along_every_feature(tmp
     assert placement.shift(archive, [], 1) is None
 
 
+def changed_commands(archive: PolicyArchive, probe_id: str, policy_id: str) -> set[int]:
+    """The command dimensions in which a probe's fixed command differs from its learned policy's."""
+    moved = np.array(archive.policy(probe_id).meta["action"])
+    policy = archive.policy(policy_id)
+    base = policy(np.zeros((1, policy.meta["num_obs"])))[0]
+    return {int(d) for d in np.flatnonzero(~np.isclose(moved, base, atol=1e-6))}
+
+
 def probe_config(max_queries: int, method: str = "dapper-probes", threshold: float = 0.05) -> ExperimentConfig:
     # Threshold 0.05: most seed pairs are told apart, so the staircase's first probes come in iteration 1.
     return ExperimentConfig(
@@ -158,10 +166,7 @@ def test_probes_move_one_feature_of_the_new_policy_and_a_crashed_iteration_redoe
             assert entry["kind"] == "probe" and entry["iteration"] == i and place["of"] == policy["policy_id"]
             assert place["shift"] == pytest.approx(it["probe_shift"])
             # The probe sends its policy's command with only its feature's commands moved, toward its side ...
-            moved = np.array(archive.policy(q["policy_x"]).meta["action"])
-            base = archive.policy(policy["policy_id"])
-            base = base(np.zeros((1, base.meta["num_obs"])))[0]
-            changed = np.flatnonzero(~np.isclose(moved, base, atol=1e-6))
+            changed = changed_commands(archive, q["policy_x"], policy["policy_id"])
             [column], [sign] = place["columns"], place["signs"]
             assert set(changed) <= set(FEATURE_ACTIONS[FEATURE_NAMES[column]]) and len(changed)
             # ... and its measured feature moved that way (by as much as the controller allows: a body raised far
@@ -207,10 +212,7 @@ def test_margin_probes_move_every_feature_of_the_new_policy_by_the_fitted_margin
             assert place["of"] == policy["policy_id"] == f"it-{i:04d}"
             assert sorted(place["columns"]) == sorted(int(c) for c in POSTURE.indices)
             # Both features' commands moved, nothing else ...
-            moved = np.array(archive.policy(q["policy_x"]).meta["action"])
-            base = archive.policy(policy["policy_id"])
-            base = base(np.zeros((1, base.meta["num_obs"])))[0]
-            changed = set(np.flatnonzero(~np.isclose(moved, base, atol=1e-6)))
+            changed = changed_commands(archive, q["policy_x"], policy["policy_id"])
             for column in place["columns"]:
                 dims = set(FEATURE_ACTIONS[FEATURE_NAMES[column]])
                 assert changed & dims

@@ -206,34 +206,45 @@ class WithProbes(AroundMaker):
         trials = min(TRIAL_EPISODES, self.training.eval_episodes)
         made = []
         for k, moves in enumerate(options):
-            dims = [FEATURE_ACTIONS[FEATURE_NAMES[column]] for column, _ in moves]
             trial = command.copy()
-            for d, (_, sign) in zip(dims, moves, strict=True):
-                trial[d] = np.clip(trial[d] + sign * TRIAL_STEP, -1.0, 1.0)
+            for column, sign in moves:
+                dims = FEATURE_ACTIONS[FEATURE_NAMES[column]]
+                trial[dims] = np.clip(trial[dims] + sign * TRIAL_STEP, -1.0, 1.0)
             moved = normalise(self._features(seed_policy(trial), trials, ("probe-trial", iteration, k))[0])
-            probe = command.copy()
-            for d, (column, sign) in zip(dims, moves, strict=True):
-                step = trial[d[0]] - command[d[0]]
-                slope = (moved[column] - base[column]) / step if step else 0.0
-                if not abs(slope) >= MIN_SLOPE:
-                    break
-                probe[d] = np.clip(command[d] + sign * shift / len(moves) / slope, -1.0, 1.0)
-            else:
-                probe_policy = seed_policy(probe)
-                f_probe, rollout = self._features(probe_policy, self.training.eval_episodes, ("probe", iteration, k))
-                columns, signs = [column for column, _ in moves], [sign for _, sign in moves]
-                placement = asdict(Placement(current, columns, signs, shift))
-                probe_id = f"probe-{iteration:04d}-{k:02d}"
-                error = float(d_pref(f_probe, self.task))
-                archive.add(
-                    ArchiveEntry(probe_id, "probe", iteration, named(f_probe), error, placement),
-                    probe_policy,
-                    rollout,
-                )
-                made.append(probe_id)
+            probe = probe_command(command, trial, base, moved, moves, shift)
+            if probe is None:
+                continue
+            probe_policy = seed_policy(probe)
+            f_probe, rollout = self._features(probe_policy, self.training.eval_episodes, ("probe", iteration, k))
+            columns, signs = (list(side) for side in zip(*moves, strict=True))
+            placement = asdict(Placement(current, columns, signs, shift))
+            probe_id = f"probe-{iteration:04d}-{k:02d}"
+            error = float(d_pref(f_probe, self.task))
+            archive.add(
+                ArchiveEntry(probe_id, "probe", iteration, named(f_probe), error, placement),
+                probe_policy,
+                rollout,
+            )
+            made.append(probe_id)
         return made
 
     def _features(self, policy: Policy, episodes: int, key: tuple) -> tuple[np.ndarray, Rollout]:
         """f(pi) of a fixed-command policy over fresh episodes, and their rollout."""
         rollout = generate_trajectories(policy, self.training, episodes, self.seed(*key))
         return np.nanmean(rollout.episode_features, axis=0), rollout
+
+
+def probe_command(
+    command: np.ndarray, trial: np.ndarray, base: np.ndarray, moved: np.ndarray, moves: Moves, shift: float
+) -> np.ndarray | None:
+    """The probe's command: each moved feature's commands stepped by its share of ``shift`` over the secant slope
+    from ``command`` (normalised features ``base``) to ``trial`` (``moved``); None where a feature hardly moves."""
+    probe = command.copy()
+    for column, sign in moves:
+        dims = FEATURE_ACTIONS[FEATURE_NAMES[column]]
+        step = trial[dims[0]] - command[dims[0]]
+        slope = (moved[column] - base[column]) / step if step else 0.0
+        if not abs(slope) >= MIN_SLOPE:
+            return None
+        probe[dims] = np.clip(command[dims] + sign * shift / len(moves) / slope, -1.0, 1.0)
+    return probe
