@@ -11,6 +11,8 @@ from pathlib import Path
 import pytest
 from light_cli import run_light
 
+from trainer.campaign.version import code_version
+
 
 def _dapper(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "trainer.cli", *args], capture_output=True, text=True, timeout=600)
@@ -117,6 +119,8 @@ def test_run_resume_and_report(tmp_path):
         assert (tmp_path / "report" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     table = (tmp_path / "report" / "results.md").read_text()
     assert "| dapper | medium | 1 |" in table
+    # The run names the code that made it, in its summary and in the report's row.
+    assert summary["code_versions"] == [code_version()] and table.rstrip().endswith(f"| {code_version()} |")
     if not summary["converged"]:  # censored at the 10 queries it made, and marked so
         assert "| 0/1 | ≥ 10 ± 0 |" in table
 

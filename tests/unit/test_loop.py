@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from trainer.annotators import Query, SimulatedAnnotator
+from trainer.campaign.version import code_version
 from trainer.features.extractor import d_pref, policy_features
 from trainer.features.tasks import FEATURE_NAMES, get_task
 from trainer.loop.config import ExperimentConfig, is_check, json_safe, read_jsonl, run_summary
@@ -61,6 +62,7 @@ def test_every_method_runs_two_iterations(method, tmp_path):
     assert all(it.keys() >= ITERATION_KEYS for it in iterations)
     assert iterations[-1]["queries"] == len(queries) == summary["queries"]
     assert summary["min_d_pref"] == min(it["d_pref"] for it in iterations)
+    assert [it["code"] for it in iterations] == [code_version()] * 2 and summary["code_versions"] == [code_version()]
     assert set(json.loads((tmp_path / "config.json").read_text())) >= {"method", "task", "threshold", "seed"}
     for q in queries:
         assert q["y"] in (0.0, 0.5, 1.0)

@@ -349,7 +349,8 @@ def is_check(row: dict) -> bool:
 
 def run_summary(cfg: ExperimentConfig, iterations: list[dict], queries: list[dict], wall_s: float) -> dict:
     """``summary.json``: whether and when a learned policy met the convergence criterion, and the run's totals.
-    The discrimination rate is the method's own queries' (check queries measure the annotator)."""
+    The discrimination rate is the method's own queries' (check queries measure the annotator); ``code_versions``
+    lists the code versions that made its iterations, in order, so that a run resumed under other code shows it."""
     d = [it["d_pref"] for it in iterations]
     converged = [it for it in iterations if it["d_pref"] < cfg.convergence]
     labels = [q["y"] for q in queries if not is_check(q)]
@@ -367,6 +368,7 @@ def run_summary(cfg: ExperimentConfig, iterations: list[dict], queries: list[dic
         "final_d_pref": d[-1] if d else None,
         "discriminable_rate": float(np.mean([y != 0.5 for y in labels])) if labels else None,
         "wall_s": wall_s,
+        "code_versions": list(dict.fromkeys(it["code"] for it in iterations if "code" in it)),
     }
 
 

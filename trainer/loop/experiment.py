@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from trainer.annotators import Annotator, Query, collect_answers, make_annotator
+from trainer.campaign.version import code_version
 from trainer.features.extractor import d_pref
 from trainer.features.tasks import Task, named
 from trainer.loop.config import (
@@ -234,6 +235,7 @@ class Experiment:
             "diversity_reward": diversity_kind,
             **timing,
             "wall_s": self._wall(),
+            "code": code_version(),
             **extra,
         }
         line = json_safe(line)

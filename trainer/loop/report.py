@@ -51,11 +51,18 @@ def _min_d_pref(run: Run) -> float:
     return min(it["d_pref"] for it in run.iterations)
 
 
+def _code_versions(group: list[Run]) -> str:
+    """The code versions that made a group's iterations ("-" for logs from before iterations recorded it): a
+    row that names two versions mixes runs that are samples of different code (docs/results/README.md)."""
+    versions = dict.fromkeys(it["code"] for r in group for it in r.iterations if "code" in it)
+    return ", ".join(versions) or "-"
+
+
 def table(runs: list[Run]) -> str:
     lines = [
         "| method | threshold | runs | converged | queries to converge | discrimination rate | min d_pref "
-        "| iterations | s / iteration |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| iterations | s / iteration | code |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for (method, threshold), group in by_key(runs).items():
         conv = [r for r in group if r.summary.get("converged")]
@@ -68,7 +75,7 @@ def table(runs: list[Run]) -> str:
         lines.append(
             f"| {method} | {threshold_label(threshold)} | {len(group)} | {len(conv)}/{len(group)} "
             f"| {censored}{q_mean:.0f} ± {q_std:.0f} | {d_mean:.2f} ± {d_std:.2f} "
-            f"| {m_mean:.3f} ± {m_std:.3f} | {iters:.1f} | {per_it:.0f} |"
+            f"| {m_mean:.3f} ± {m_std:.3f} | {iters:.1f} | {per_it:.0f} | {_code_versions(group)} |"
         )
     return "\n".join(lines) + "\n"
 
