@@ -194,7 +194,9 @@ def test_variants_are_named_apart_from_their_method(tmp_path):
     assert (today.label, neutral.label) == ("dapper", "dapper (start ±0.0)")
     baseline = base | stored_before | {"method": "baseline"}  # it samples no partners from no seeds
     assert Run(tmp_path, baseline, [], {}).label == "baseline (R_H without ties, start ±0.0)"
-    assert colour(neutral.label) != colour("dapper")
+    # Every method and every method's variants have a colour of their own in the figures.
+    labels = [label for m in METHODS for label in (m, f"{m} (start ±0.0)")]
+    assert len({colour(label) for label in labels}) == len(labels) and colour("other") == "grey"
 
 
 def test_ex3_curves_group_dapper_runs_by_one_parameter(tmp_path):

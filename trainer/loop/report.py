@@ -18,6 +18,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from matplotlib import colormaps
+from matplotlib.colors import to_hex
 from matplotlib.figure import Figure
 
 from trainer.features.tasks import FEATURE_INDEX, FEATURES
@@ -30,12 +32,17 @@ PHASES = ("policy_learning_s", "query_collection_s", "reward_update_s")
 LINE_STYLES = ("-", "--", ":", "-.")
 
 
+PALETTE = colormaps["tab20"].colors
+"""Ten hues in pairs of a dark and a light shade: a method's runs take the dark one, its variants the light one."""
+
+
 def colour(label: str) -> str:
-    """One colour per method in every figure, another for its variants."""
+    """One colour per method in every figure, a lighter shade of it for its variants (distinct for up to ten
+    methods; the default cycle's ten colours shared a variant's colour with another method)."""
     method, _, suffix = label.partition(" ")
     if method not in METHODS:
         return "grey"
-    return f"C{(list(METHODS).index(method) + (len(METHODS) if suffix else 0)) % 10}"
+    return to_hex(PALETTE[(2 * list(METHODS).index(method) + bool(suffix)) % len(PALETTE)])
 
 
 def _stats(values: list[float]) -> tuple[float, float]:
