@@ -343,3 +343,10 @@ def test_the_summary_s_discrimination_rate_is_the_method_s_own_queries():
     checks = [{"y": 0.5, "known_y": 1.0}, {"y": 0.5, "known_y": 0.0}]
     summary = run_summary(ExperimentConfig(), [], own + checks, 1.0)
     assert summary["discriminable_rate"] == 0.75 and summary["queries"] == 6
+
+
+def test_the_summary_names_the_code_versions_of_a_resumed_run_in_order():
+    """A run resumed under other code is a mix; its summary says which versions made it (lines written before
+    iterations recorded their version name none)."""
+    iterations = [{"d_pref": 0.5}] + [{"d_pref": 0.5, "code": code} for code in ("aaa", "aaa", "bbb")]
+    assert run_summary(ExperimentConfig(), iterations, [], 1.0)["code_versions"] == ["aaa", "bbb"]

@@ -59,9 +59,9 @@ def _min_d_pref(run: Run) -> float:
 
 
 def _code_versions(group: list[Run]) -> str:
-    """The code versions that made a group's iterations ("-" for logs from before iterations recorded it): a
-    row that names two versions mixes runs that are samples of different code (docs/results/README.md)."""
-    versions = dict.fromkeys(it["code"] for r in group for it in r.iterations if "code" in it)
+    """The code versions that made a group's runs, from their summaries ("-" for logs from before runs recorded
+    it): a row that names two versions mixes runs that are samples of different code (docs/results/README.md)."""
+    versions = dict.fromkeys(v for r in group for v in r.summary.get("code_versions", []))
     return ", ".join(versions) or "-"
 
 
