@@ -168,7 +168,7 @@ def test_probes_move_one_feature_of_the_new_policy_and_a_crashed_iteration_redoe
             # The probe sends its policy's command with only its feature's commands moved, toward its side ...
             changed = changed_commands(archive, q["policy_x"], policy["policy_id"])
             [column], [sign] = place["columns"], place["signs"]
-            assert set(changed) <= set(FEATURE_ACTIONS[FEATURE_NAMES[column]]) and len(changed)
+            assert changed <= set(FEATURE_ACTIONS[FEATURE_NAMES[column]]) and changed
             # ... and its measured feature moved that way (by as much as the controller allows: a body raised far
             # also tilts, so the other feature may move too).
             step = normalise(unnamed(entry["features"])) - normalise(unnamed(policy["features"]))
